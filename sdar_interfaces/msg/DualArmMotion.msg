@@ -1,0 +1,15 @@
+# A planned dual-arm step: one 12-DoF trajectory for both arms plus gripper events.
+
+uint8 SYNCHRONOUS=0   # both arms in one synchronous plan
+uint8 UNTANGLED=1     # arms first moved apart by ARMUNTANGLE, then planned again
+uint8 SEQUENTIAL=2    # one arm at a time while the other retracts
+
+# Joint names left_* then right_* (12); positions [rad], velocities [rad/s],
+# accelerations [rad/s^2]; time_from_start relative to the start of the step.
+trajectory_msgs/JointTrajectory trajectory
+GripperEvent[] gripper_events
+# The candidate that was chosen.
+SubTask sub_task
+ArmMotion left
+ArmMotion right
+uint8 mode
