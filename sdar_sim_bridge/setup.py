@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = "sdar_sim_bridge"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="SDAR maintainers",
+    maintainer_email="maintainers@sdar-robotics.org",
+    description="MuJoCo simulation of the dual-UR5e cell exposing the UR driver ROS interface.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sim_bridge_node = sdar_sim_bridge.sim_bridge_node:main",
+        ],
+    },
+)
