@@ -1,0 +1,1 @@
+"""SDAR-T: the dependency-driven dual-arm task planner (core has no ROS imports)."""

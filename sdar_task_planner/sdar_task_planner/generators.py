@@ -1,0 +1,234 @@
+"""Instance generators for the paper's four categories (§V): R, S, D and M.
+
+Objects start on the cells of a jittered grid ("slots"). A goal placed on the
+slot where another object starts overlaps exactly that object, so the
+dependency graph is the graph of the slot assignment: a permutation cycle gives
+a dependency cycle, a path ending on an empty slot gives a chain, an object
+going to an empty slot nobody targets is independent. Slot spacing keeps every
+other pair of footprints apart, and every instance is checked (feasible start
+and goal, and the claimed structure) before it is returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arrangement import Instance, ObjectSpec, Pose2, Shape
+from .dependency_graph import build_dependency_graph, classify, strongly_connected_components
+from .feasibility import InfeasibleError, check_arrangement, check_objects
+from .tabletop import TabletopLimits
+
+CATEGORIES = ("R", "S", "D", "M")
+
+
+@dataclass(frozen=True, slots=True)
+class GeneratorOptions:
+    """Generator parameters.
+
+    Attributes:
+        density: fraction of the grid's slots in use, in (0, 1]; lower spreads objects out
+            and leaves more room for buffers.
+        cylinder_fraction: probability that an object is a cylinder (shape mix).
+        max_side: largest footprint side [m] (shrunk automatically for many objects).
+        height_range: object heights [m].
+        jitter: largest random offset [m] of a pose from its slot centre.
+        margin: clearance [m] kept between footprints that must not conflict.
+    """
+
+    density: float = 0.7
+    cylinder_fraction: float = 0.3
+    max_side: float = 0.05
+    height_range: tuple[float, float] = (0.04, 0.07)
+    jitter: float = 0.004
+    margin: float = 0.004
+
+
+def _grid(limits: TabletopLimits, spacing: float, inset: float) -> np.ndarray:
+    x0, x1 = limits.x_range[0] + inset, limits.x_range[1] - inset
+    y0, y1 = limits.y_range[0] + inset, limits.y_range[1] - inset
+    nx = math.floor((x1 - x0) / spacing) + 1
+    ny = math.floor((y1 - y0) / spacing) + 1
+    if nx < 1 or ny < 1:
+        return np.zeros((0, 2))
+    xs = x0 + (x1 - x0 - (nx - 1) * spacing) / 2 + spacing * np.arange(nx)
+    ys = y0 + (y1 - y0 - (ny - 1) * spacing) / 2 + spacing * np.arange(ny)
+    return np.array([(x, y) for x in xs for y in ys])
+
+
+def _layout(
+    limits: TabletopLimits, slots_needed: int, options: GeneratorOptions
+) -> tuple[np.ndarray, float]:
+    """Grid slots and the largest object radius [m] that fits between them."""
+    want = math.ceil(slots_needed / max(min(options.density, 1.0), 1e-3))
+    r_cap = 0.5 * math.hypot(options.max_side, options.max_side)
+    best: tuple[np.ndarray, float] | None = None
+    r = r_cap
+    r_min = 0.5 * math.sqrt(2.0) * (limits.min_grasp_width + 0.01)
+    while r >= r_min:
+        spacing = 2.0 * r + options.margin + 2.0 * options.jitter + 0.002
+        slots = _grid(limits, spacing, inset=r + options.jitter + 1e-4)
+        if len(slots) >= want or (
+            best is None and len(slots) >= slots_needed and r <= r_min * 1.01
+        ):
+            return slots, r
+        if len(slots) >= slots_needed and best is None:
+            best = (slots, r)
+        r -= 0.001
+    if best is not None:
+        return best
+    raise ValueError(
+        f"cannot fit {slots_needed} slots for objects in the workspace "
+        f"{limits.x_range} x {limits.y_range}: use fewer objects"
+    )
+
+
+def _objects(
+    n: int,
+    r_max: float,
+    limits: TabletopLimits,
+    options: GeneratorOptions,
+    rng: np.random.Generator,
+) -> dict[int, ObjectSpec]:
+    objects = {}
+    side_hi = min(options.max_side, limits.max_grasp_width, 2.0 * r_max / math.sqrt(2.0) * 1.2)
+    side_lo = max(limits.min_grasp_width + 0.005, 0.6 * side_hi)
+    for i in range(n):
+        h = float(rng.uniform(*options.height_range))
+        h = min(max(h, limits.min_height), limits.max_height)
+        if rng.random() < options.cylinder_fraction:
+            d = float(rng.uniform(side_lo, min(side_hi, 2.0 * r_max)))
+            objects[i] = ObjectSpec(i, Shape.CYLINDER, (d, d, h))
+        else:
+            a, b = (float(v) for v in rng.uniform(side_lo, side_hi, 2))
+            scale = min(1.0, 2.0 * r_max / math.hypot(a, b))
+            a, b = a * scale, b * scale
+            if min(a, b) < limits.min_grasp_width:
+                a = b = 2.0 * r_max / math.sqrt(2.0)
+            objects[i] = ObjectSpec(i, Shape.BOX, (a, b, h))
+    return objects
+
+
+def _pose(slot: np.ndarray, options: GeneratorOptions, rng: np.random.Generator) -> Pose2:
+    angle = rng.uniform(0, 2 * math.pi)
+    radius = options.jitter * math.sqrt(rng.random())
+    return Pose2(
+        float(slot[0] + radius * math.cos(angle)),
+        float(slot[1] + radius * math.sin(angle)),
+        float(rng.uniform(-math.pi, math.pi)),
+    )
+
+
+def _assignment(category: str, n: int, rng: np.random.Generator) -> tuple[list[int], int]:
+    """Target slot of each object (objects start on slots 0..n-1) and slots needed."""
+    order = [int(v) for v in rng.permutation(n)]
+    target = [0] * n
+    if category == "S":
+        for k in range(n):
+            target[order[k]] = order[(k + 1) % n]
+        return target, n
+    if category == "D":
+        k1 = n // 2
+        for part in (order[:k1], order[k1:]):
+            for k in range(len(part)):
+                target[part[k]] = part[(k + 1) % len(part)]
+        return target, n
+    if category == "M":
+        # Mixed: cycles (one of length >= 3), chains ending on empty slots, independents.
+        sizes = []
+        rest = n
+        first_cycle = int(min(max(3, rng.integers(3, 5)), rest - 3))
+        sizes.append(("cycle", first_cycle))
+        rest -= first_cycle
+        if rest >= 5 and rng.random() < 0.6:
+            sizes.append(("cycle", 2))
+            rest -= 2
+        chain = int(min(rest - 1, rng.integers(2, 4)))
+        sizes.append(("chain", chain))
+        rest -= chain
+        while rest >= 4 and rng.random() < 0.5:
+            extra = int(rng.integers(2, 4))
+            sizes.append(("chain", extra))
+            rest -= extra
+        sizes.extend(("independent", 1) for _ in range(rest))
+        pos = 0
+        free = n
+        for kind, size in sizes:
+            part = order[pos : pos + size]
+            pos += size
+            if kind == "cycle":
+                for k in range(size):
+                    target[part[k]] = part[(k + 1) % size]
+            else:  # chain (or a lone independent object): path onto a fresh slot
+                for k in range(size - 1):
+                    target[part[k]] = part[k + 1]
+                target[part[-1]] = free
+                free += 1
+        return target, free
+    # R: an injective random assignment onto starts and some empty slots.
+    extra = max(1, n // 3)
+    slots = [int(v) for v in rng.permutation(n + extra)[:n]]
+    return slots, n + extra
+
+
+def _has_structure(category: str, n: int, instance: Instance, margin: float) -> bool:
+    graph = build_dependency_graph(instance.objects, instance.start, instance.goal, margin=margin)
+    if len(graph.nodes) != n:
+        return False
+    comps = [c for c in strongly_connected_components(graph.nodes, graph.successors) if len(c) >= 2]
+    simple = all(len(graph.successors[v]) == 1 for c in comps for v in c)
+    if category == "S":
+        return len(comps) == 1 and len(comps[0]) == n and simple
+    if category == "D":
+        return len(comps) == 2 and sum(map(len, comps)) == n and simple
+    if category == "M":
+        structure = classify(graph)
+        return bool(structure.independent and structure.chains and structure.cycles)
+    return True
+
+
+def generate(
+    category: str,
+    n: int,
+    seed: int,
+    limits: TabletopLimits,
+    options: GeneratorOptions | None = None,
+) -> Instance:
+    """A feasible instance of ``category`` with ``n`` objects, reproducible from ``seed``.
+
+    Raises:
+        ValueError: unknown category, too few objects for the category, or the
+            objects do not fit in the workspace.
+    """
+    options = options or GeneratorOptions()
+    category = category.upper()
+    if category not in CATEGORIES:
+        raise ValueError(f"unknown category {category!r}: expected one of {', '.join(CATEGORIES)}")
+    minimum = {"R": 1, "S": 2, "D": 4, "M": 6}[category]
+    if n < minimum:
+        raise ValueError(f"category {category} needs at least {minimum} objects, got {n}")
+    if not 0.0 < options.density <= 1.0:
+        raise ValueError(f"density must be in (0, 1], got {options.density}")
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        target, slots_needed = _assignment(category, n, rng)
+        slots, r_max = _layout(limits, slots_needed, options)
+        chosen = rng.permutation(len(slots))[:slots_needed]
+        objects = _objects(n, r_max, limits, options, rng)
+        start = {i: _pose(slots[chosen[i]], options, rng) for i in range(n)}
+        goal = {i: _pose(slots[chosen[target[i]]], options, rng) for i in range(n)}
+        instance = Instance(f"{category}{n}-s{seed}", category, objects, start, goal)
+        try:
+            check_objects(objects.values(), limits)
+            check_arrangement(objects, start, limits, name="start")
+            check_arrangement(objects, goal, limits, name="goal")
+        except InfeasibleError:
+            continue
+        if _has_structure(category, n, instance, options.margin):
+            return instance
+    raise ValueError(
+        f"could not generate a {category} instance with {n} objects "
+        f"(seed {seed}) in 100 attempts: lower the density or the object count"
+    )

@@ -1,0 +1,120 @@
+"""The ``sdar-plan/1`` file: steps with object moves (and, from SDAR-M, trajectories)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .arrangement import Pose2
+
+PLAN_FORMAT = "sdar-plan/1"
+
+
+@dataclass(frozen=True, slots=True)
+class Move:
+    """One arm moving one object in a step (poses in the `table` frame)."""
+
+    arm: str
+    object_id: int
+    from_pose: Pose2
+    to_pose: Pose2
+    to_buffer: bool
+    grasp: Mapping[str, float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan-file mapping of the move."""
+        out: dict[str, Any] = {
+            "arm": self.arm,
+            "object": self.object_id,
+            "from": [round(v, 6) for v in self.from_pose.as_list()],
+            "to": [round(v, 6) for v in self.to_pose.as_list()],
+            "buffer": self.to_buffer,
+        }
+        if self.grasp is not None:
+            out["grasp"] = dict(self.grasp)
+        return out
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> Move:
+        """Parse a plan-file move."""
+        return Move(
+            arm=str(data["arm"]),
+            object_id=int(data["object"]),
+            from_pose=Pose2(*map(float, data["from"])),
+            to_pose=Pose2(*map(float, data["to"])),
+            to_buffer=bool(data.get("buffer", False)),
+            grasp=data.get("grasp"),
+        )
+
+
+@dataclass(slots=True)
+class PlanStep:
+    """One dual-arm step."""
+
+    index: int
+    mode: str
+    moves: list[Move]
+    plan_time_s: float = 0.0
+    kind: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan-file mapping of the step; ``extra`` holds trajectory and gripper events."""
+        out: dict[str, Any] = {
+            "index": self.index,
+            "mode": self.mode,
+            "kind": self.kind,
+            "plan_time_s": round(self.plan_time_s, 6),
+            "moves": [m.to_dict() for m in self.moves],
+        }
+        out.update(self.extra)
+        return out
+
+
+def plan_document(
+    *,
+    instance_name: str,
+    success: bool,
+    status: str,
+    message: str,
+    cell: Mapping[str, Any],
+    joint_names: Sequence[str],
+    metrics: Mapping[str, Any],
+    steps: Sequence[PlanStep],
+) -> dict[str, Any]:
+    """Assemble a ``sdar-plan/1`` document."""
+    return {
+        "format": PLAN_FORMAT,
+        "instance": instance_name,
+        "success": success,
+        "status": status,
+        "message": message,
+        "cell": dict(cell),
+        "joint_names": list(joint_names),
+        "metrics": dict(metrics),
+        "steps": [s.to_dict() for s in steps],
+    }
+
+
+def write_plan(document: Mapping[str, Any], path: str | Path) -> None:
+    """Write a plan document as JSON."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(document, indent=1) + "\n")
+
+
+def read_plan(path: str | Path) -> dict[str, Any]:
+    """Read a plan document, checking its format tag."""
+    path = Path(path)
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"plan file {path} does not exist") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON: {err}") from None
+    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+        raise ValueError(f"{path}: field 'format' must be '{PLAN_FORMAT}'")
+    return data

@@ -1,0 +1,372 @@
+"""SDAR-T (paper Alg. 1): the candidate dual-arm sub-tasks for the next step.
+
+Given the current and goal arrangements and the two arm states, SDAR-T returns a
+best-first list of candidate sub-tasks — pairs ``(i, j)``, left arm on ``i`` and
+right arm on ``j`` — plus the gripper actions and the NeedBuffer flag. The
+motion planner (SDAR-M) picks the first candidate it can execute.
+
+Peeling order (§IV-A.2): objects that can be placed now (independent objects and
+chain leaves), then the terminal pair of a chain (leaf and the object waiting
+for it: both land in the same step, because both are lifted before either is
+placed), then cycles: a 2-cycle is a simultaneous swap; a longer cycle gives its
+adjacent pairs, the second object going to a buffer. The object sent to a buffer
+is taken from a minimum feedback vertex set of its component, so the number of
+buffer placements never exceeds what an optimal single-arm plan needs.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from .arrangement import ObjectSpec, Pose2
+from .dependency_graph import (
+    DependencyGraph,
+    GraphStructure,
+    buffer_choices,
+    build_dependency_graph,
+    classify,
+)
+
+_log = logging.getLogger(__name__)
+
+ARMS = ("left", "right")
+
+
+class Stage(enum.Enum):
+    """Execution stage of an arm."""
+
+    TO_START = 0
+    TO_GOAL = 1
+
+
+class Gripper(enum.Enum):
+    """Gripper state."""
+
+    OPEN = 0
+    CLOSED = 1
+
+
+class GripperAction(enum.Enum):
+    """What a gripper does once its arm reaches its target."""
+
+    NONE = 0
+    OPEN = 1
+    CLOSE = 2
+
+
+class ArmAction(enum.Enum):
+    """What one arm does in a sub-task."""
+
+    PICK_AND_PLACE = 0
+    IDLE = 1
+    RETRACT = 2
+
+
+class SubTaskKind(enum.Enum):
+    """Where a candidate comes from in the peeling order."""
+
+    SINGLE = 0
+    INDEPENDENT = 1
+    CHAIN = 2
+    SWAP = 3
+    CYCLE = 4
+    PLACE = 5
+
+
+@dataclass(frozen=True, slots=True)
+class ArmState:
+    """What SDAR-T remembers about one arm (paper §IV-A.3).
+
+    Attributes:
+        stage: heading to a start pose (to pick) or to a goal/buffer (to place).
+        gripper: OPEN or CLOSED.
+        object_id: held (TO_GOAL) or assigned object, None when free.
+        grasp_angle: approach angle from vertical [rad] of the current grasp.
+        grasp_yaw: finger-closing direction about table +z [rad].
+        to_buffer: the held object goes to a buffer, not its goal.
+    """
+
+    stage: Stage = Stage.TO_START
+    gripper: Gripper = Gripper.OPEN
+    object_id: int | None = None
+    grasp_angle: float = 0.0
+    grasp_yaw: float = 0.0
+    to_buffer: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class ArmTask:
+    """One arm's part of a sub-task."""
+
+    action: ArmAction
+    object_id: int | None = None
+    to_buffer: bool = False
+
+    @staticmethod
+    def idle() -> ArmTask:
+        """An arm that stays put."""
+        return ArmTask(ArmAction.IDLE)
+
+    @staticmethod
+    def retract() -> ArmTask:
+        """An arm that goes to its retract configuration."""
+        return ArmTask(ArmAction.RETRACT)
+
+    @staticmethod
+    def move(object_id: int, *, to_buffer: bool = False) -> ArmTask:
+        """An arm that moves ``object_id`` to its goal or a buffer."""
+        return ArmTask(ArmAction.PICK_AND_PLACE, object_id, to_buffer)
+
+
+@dataclass(frozen=True, slots=True)
+class SubTask:
+    """A candidate pair: one :class:`ArmTask` per arm."""
+
+    kind: SubTaskKind
+    left: ArmTask
+    right: ArmTask
+
+    def arm(self, name: str) -> ArmTask:
+        """The task of arm ``name`` ("left" or "right")."""
+        return self.left if name == "left" else self.right
+
+    @property
+    def object_ids(self) -> tuple[int, ...]:
+        """Ids moved by this sub-task."""
+        return tuple(t.object_id for t in (self.left, self.right) if t.object_id is not None)
+
+    @property
+    def buffers(self) -> int:
+        """How many objects go to a buffer."""
+        return sum(t.to_buffer for t in (self.left, self.right) if t.object_id is not None)
+
+
+@dataclass(frozen=True, slots=True)
+class TaskPlan:
+    """SDAR-T output for one step."""
+
+    candidates: tuple[SubTask, ...]
+    left_gripper: GripperAction
+    right_gripper: GripperAction
+    need_buffer: bool
+    graph: DependencyGraph | None = None
+    structure: GraphStructure | None = None
+
+    @property
+    def done(self) -> bool:
+        """True when nothing is left to do."""
+        return not self.candidates
+
+
+@dataclass(frozen=True, slots=True)
+class TaskPlannerOptions:
+    """Options of SDAR-T.
+
+    Attributes:
+        max_candidates: candidates returned at most.
+        margin: clearance [m] under which footprints conflict (dependency edges).
+        position_tol: distance [m] under which an object counts as at its goal.
+        angle_tol: angle [rad] under which an object counts as at its goal.
+        mfvs_exact_limit: largest component [objects] for exact MFVS.
+    """
+
+    max_candidates: int = 12
+    margin: float = 0.005
+    position_tol: float = 1e-3
+    angle_tol: float = 1e-2
+    mfvs_exact_limit: int = 20
+
+
+@dataclass(slots=True)
+class _Scored:
+    key: tuple[float, ...]
+    task: SubTask = field(compare=False)
+
+
+def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
+    return 0.5 * (current[oid].x + goal[oid].x)
+
+
+def _assign_arms(
+    kind: SubTaskKind,
+    a: ArmTask,
+    b: ArmTask,
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+) -> list[SubTask]:
+    """Both arm assignments, the one with the left arm on the left object first."""
+    ax = _centroid_x(a.object_id, current, goal)  # type: ignore[arg-type]
+    bx = _centroid_x(b.object_id, current, goal)  # type: ignore[arg-type]
+    first, second = (a, b) if ax <= bx else (b, a)
+    return [SubTask(kind, first, second), SubTask(kind, second, first)]
+
+
+def _separation(i: int, j: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
+    """Smallest distance [m] between the two objects' start and goal points (arm interference)."""
+    pts_i = (current[i], goal[i])
+    pts_j = (current[j], goal[j])
+    return min(math.hypot(p.x - q.x, p.y - q.y) for p in pts_i for q in pts_j)
+
+
+def plan_next_step(
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    left: ArmState,
+    right: ArmState,
+    options: TaskPlannerOptions | None = None,
+) -> TaskPlan:
+    """Alg. 1: the task plan for the next step.
+
+    Args:
+        objects: id → object.
+        current: id → current pose; an object held by an arm keeps its pick pose.
+        goal: id → goal pose (same ids).
+        left, right: the arm states.
+        options: planner options.
+
+    Raises:
+        ValueError: inconsistent arm states or object ids.
+    """
+    options = options or TaskPlannerOptions()
+    if set(current) != set(goal):
+        raise ValueError(
+            f"current and goal name different objects: "
+            f"only in current {sorted(set(current) - set(goal))}, "
+            f"only in goal {sorted(set(goal) - set(current))}"
+        )
+    held = [s.object_id for s in (left, right) if s.stage is Stage.TO_GOAL]
+    for name, state in zip(ARMS, (left, right), strict=True):
+        if state.object_id is not None and state.object_id not in goal:
+            raise ValueError(f"{name} arm is assigned unknown object {state.object_id}")
+        if state.stage is Stage.TO_GOAL and state.object_id is None:
+            raise ValueError(f"{name} arm is TO_GOAL but holds no object")
+    if left.object_id is not None and left.object_id == right.object_id:
+        raise ValueError(f"both arms are assigned object {left.object_id}")
+
+    busy = [s for s in (left, right) if s.object_id is not None]
+    if busy and all(s.stage is Stage.TO_GOAL for s in busy):
+        return _place_plan(left, right)
+    if any(s.stage is Stage.TO_GOAL for s in (left, right)):
+        raise ValueError(
+            "one arm holds an object while the other is assigned one to pick: "
+            "SDAR-T plans both arms in the same stage"
+        )
+
+    graph = build_dependency_graph(
+        objects,
+        current,
+        goal,
+        margin=options.margin,
+        position_tol=options.position_tol,
+        angle_tol=options.angle_tol,
+        off_table=[h for h in held if h is not None],
+    )
+    structure = classify(graph)
+    candidates = _candidates(graph, structure, current, goal, options)
+    need_buffer = any(c.buffers for c in candidates)
+    grip = GripperAction.CLOSE if candidates else GripperAction.NONE
+    return TaskPlan(
+        candidates=tuple(candidates),
+        left_gripper=grip,
+        right_gripper=grip,
+        need_buffer=need_buffer,
+        graph=graph,
+        structure=structure,
+    )
+
+
+def _place_plan(left: ArmState, right: ArmState) -> TaskPlan:
+    """Both arms hold their objects: open both grippers, keep the assignments."""
+
+    def task(state: ArmState) -> ArmTask:
+        if state.object_id is None:
+            return ArmTask.idle()
+        return ArmTask.move(state.object_id, to_buffer=state.to_buffer)
+
+    def grip(state: ArmState) -> GripperAction:
+        return GripperAction.OPEN if state.object_id is not None else GripperAction.NONE
+
+    sub = SubTask(SubTaskKind.PLACE, task(left), task(right))
+    return TaskPlan((sub,), grip(left), grip(right), need_buffer=sub.buffers > 0)
+
+
+def _candidates(
+    graph: DependencyGraph,
+    structure: GraphStructure,
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    options: TaskPlannerOptions,
+) -> list[SubTask]:
+    nodes = graph.nodes
+    succ = graph.successors
+    if not nodes:
+        return []
+    if len(nodes) == 1:
+        (only,) = nodes
+        task = ArmTask.move(only, to_buffer=bool(succ[only]))
+        near_left = _centroid_x(only, current, goal) <= 0.0
+        subs = [
+            SubTask(SubTaskKind.SINGLE, task, ArmTask.retract()),
+            SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
+        ]
+        return subs if near_left else subs[::-1]
+
+    independent = set(structure.independent)
+    leaves = list(structure.leaves)
+    scored: list[_Scored] = []
+
+    def add(kind: SubTaskKind, i: int, j: int) -> None:
+        to_goal_i = not (succ[i] - {j})
+        to_goal_j = not (succ[j] - {i})
+        completions = int(to_goal_i) + int(to_goal_j)
+        key = (-completions, 2 - completions, kind.value, -_separation(i, j, current, goal), i, j)
+        a = ArmTask.move(i, to_buffer=not to_goal_i)
+        b = ArmTask.move(j, to_buffer=not to_goal_j)
+        scored.append(_Scored(key, _assign_arms(kind, a, b, current, goal)[0]))
+        scored.append(_Scored((*key[:-2], 1e9, i, j), _assign_arms(kind, a, b, current, goal)[1]))
+
+    # 1-2. Objects that can be placed now: independent objects and chain leaves.
+    for k, i in enumerate(leaves):
+        for j in leaves[k + 1 :]:
+            kind = (
+                SubTaskKind.INDEPENDENT
+                if i in independent and j in independent
+                else SubTaskKind.CHAIN
+            )
+            add(kind, i, j)
+    # Terminal pairs of chains: a leaf and an object that waits only for it.
+    pred = graph.predecessors()
+    for leaf in leaves:
+        for p in sorted(pred[leaf]):
+            if succ[p] == {leaf}:
+                add(SubTaskKind.CHAIN, leaf, p)
+    # 3. Cycles: 2-cycles swap; longer cycles give adjacent pairs, one object to a buffer.
+    for cycle in structure.cycles:
+        members = frozenset(cycle)
+        if len(cycle) == 2 and succ[cycle[0]] <= members and succ[cycle[1]] <= members:
+            add(SubTaskKind.SWAP, cycle[0], cycle[1])
+            continue
+        # a lands on its goal once b is lifted; b goes to a buffer. Only objects of
+        # some minimum FVS are buffered, so buffers never exceed |MFVS|.
+        choices = buffer_choices(members, succ, exact_limit=options.mfvs_exact_limit)
+        for a in cycle:
+            for b in sorted(succ[a] & members):
+                if b in choices:
+                    add(SubTaskKind.CYCLE, a, b)
+    scored.sort(key=lambda s: s.key)
+    seen: set[tuple[int | None, int | None]] = set()
+    out: list[SubTask] = []
+    for s in scored:
+        ident = (s.task.left.object_id, s.task.right.object_id)
+        if ident in seen:
+            continue
+        seen.add(ident)
+        out.append(s.task)
+        if len(out) >= options.max_candidates:
+            break
+    return out

@@ -1,0 +1,175 @@
+"""The symbolic whole-plan driver: SDAR-T applied until every object is at its goal.
+
+Each step takes the first candidate that can be realised symbolically (a free
+buffer exists where one is needed), assuming its motion succeeds. Used by
+``sdar plan --task-only``, by the tests and by the task-planning benchmark.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .arrangement import Instance, ObjectSpec, Pose2
+from .bounds import PlanBounds, compute_bounds
+from .buffers import sample_buffers
+from .dependency_graph import build_dependency_graph
+from .plan_format import Move, PlanStep
+from .sdar_t import ARMS, ArmAction, ArmState, SubTask, TaskPlannerOptions, plan_next_step
+from .tabletop import TabletopLimits
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(slots=True)
+class TaskOnlyResult:
+    """Outcome of symbolic planning."""
+
+    success: bool
+    status: str
+    message: str
+    steps: list[PlanStep]
+    bounds: PlanBounds
+    final: dict[int, Pose2]
+    plan_time_s: float
+    step_times_s: list[float] = field(default_factory=list)
+
+    @property
+    def actions(self) -> int:
+        """Pick-and-place actions over both arms."""
+        return sum(len(s.moves) for s in self.steps)
+
+    @property
+    def buffer_moves(self) -> int:
+        """Actions that put an object into a buffer."""
+        return sum(m.to_buffer for s in self.steps for m in s.moves)
+
+
+def realise_candidate(
+    candidate: SubTask,
+    *,
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    limits: TabletopLimits,
+    rng: np.random.Generator,
+) -> list[Move] | None:
+    """Destinations for a candidate's objects, buffers sampled; None if no buffer fits."""
+    lifted = set(candidate.object_ids)
+    remaining_on_table = {i: p for i, p in current.items() if i not in lifted}
+    planned: list[tuple[ObjectSpec, Pose2]] = []
+    tasks = [(arm, candidate.arm(arm)) for arm in ARMS]
+    # Goal placements first: buffers must then keep clear of them.
+    tasks.sort(key=lambda t: t[1].to_buffer)
+    moves: list[Move] = []
+    for arm, task in tasks:
+        if task.action is not ArmAction.PICK_AND_PLACE or task.object_id is None:
+            continue
+        oid = task.object_id
+        if task.to_buffer:
+            avoid = {
+                j: goal[j]
+                for j in goal
+                if j != oid and not current[j].close_to(goal[j], position_tol=1e-6, angle_tol=1e-6)
+            }
+            found = sample_buffers(
+                objects[oid],
+                objects=objects,
+                occupied=remaining_on_table,
+                avoid_goals=avoid,
+                limits=limits,
+                near=(goal[oid].x, goal[oid].y),
+                rng=rng,
+                extra_occupied=tuple(planned),
+            )
+            if not found:
+                return None
+            target = found[0]
+        else:
+            target = goal[oid]
+        planned.append((objects[oid], target))
+        moves.append(Move(arm, oid, current[oid], target, task.to_buffer))
+    moves.sort(key=lambda m: ARMS.index(m.arm))
+    return moves
+
+
+def plan_task_only(
+    instance: Instance,
+    limits: TabletopLimits,
+    *,
+    options: TaskPlannerOptions | None = None,
+    rng: np.random.Generator | None = None,
+    max_steps: int | None = None,
+) -> TaskOnlyResult:
+    """Plan every step of an instance symbolically with SDAR-T."""
+    options = options or TaskPlannerOptions()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    objects = instance.objects
+    goal = instance.goal
+    current = dict(instance.start)
+    initial = build_dependency_graph(
+        objects,
+        current,
+        goal,
+        margin=options.margin,
+        position_tol=options.position_tol,
+        angle_tol=options.angle_tol,
+    )
+    bounds = compute_bounds(initial, exact_limit=options.mfvs_exact_limit)
+    max_steps = max_steps if max_steps is not None else 3 * len(objects) + 10
+    steps: list[PlanStep] = []
+    times: list[float] = []
+    t_all = time.perf_counter()
+    for index in range(max_steps):
+        t0 = time.perf_counter()
+        plan = plan_next_step(objects, current, goal, ArmState(), ArmState(), options)
+        if plan.done:
+            return TaskOnlyResult(
+                True, "SUCCEEDED", "", steps, bounds, current, time.perf_counter() - t_all, times
+            )
+        for candidate in plan.candidates:
+            moves = realise_candidate(
+                candidate, objects=objects, current=current, goal=goal, limits=limits, rng=rng
+            )
+            if moves is not None:
+                break
+        else:
+            ids = sorted({i for c in plan.candidates for i in c.object_ids})
+            return TaskOnlyResult(
+                False,
+                "PLANNING_FAILED",
+                f"step {index}: no free buffer for any candidate (objects {ids})",
+                steps,
+                bounds,
+                current,
+                time.perf_counter() - t_all,
+                times,
+            )
+        elapsed = time.perf_counter() - t0
+        times.append(elapsed)
+        for move in moves:
+            current[move.object_id] = move.to_pose
+        steps.append(
+            PlanStep(
+                index=index,
+                mode="symbolic",
+                moves=moves,
+                plan_time_s=elapsed,
+                kind=candidate.kind.name.lower(),
+            )
+        )
+        _log.debug("step %d: %s", index, [(m.arm, m.object_id, m.to_buffer) for m in moves])
+    return TaskOnlyResult(
+        False,
+        "STEP_LIMIT",
+        f"no solution within {max_steps} steps",
+        steps,
+        bounds,
+        current,
+        time.perf_counter() - t_all,
+        times,
+    )

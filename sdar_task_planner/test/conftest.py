@@ -1,0 +1,19 @@
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+from sdar_task_planner.tabletop import load_limits  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def limits():
+    return load_limits(REPO / "config" / "cell.yaml")
+
+
+@pytest.fixture(scope="session")
+def running_example(limits):
+    from sdar_task_planner.instance_io import load_instance
+
+    return load_instance(REPO / "config" / "instances" / "running_example.yaml", limits)
