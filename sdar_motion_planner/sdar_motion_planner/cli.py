@@ -1,0 +1,178 @@
+"""``sdar``: the offline command line of the suite (no ROS needed).
+
+Subcommands: ``generate``, ``plan`` (``--task-only`` for SDAR-T alone) and
+``bench``. Every subcommand exits non-zero with a one-line reason on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+from sdar_task_planner.config_paths import default_cell_file
+from sdar_task_planner.generators import CATEGORIES, GeneratorOptions, generate
+from sdar_task_planner.instance_io import load_instance, save_instance
+from sdar_task_planner.plan_format import plan_document, write_plan
+from sdar_task_planner.sdar_t import TaskPlannerOptions
+from sdar_task_planner.tabletop import load_cell_yaml, load_limits
+from sdar_task_planner.task_only import plan_task_only
+
+
+class CliError(Exception):
+    """A one-line reason to exit non-zero."""
+
+
+def _cell_summary(cell_file: Path) -> dict:
+    cell = load_cell_yaml(cell_file)
+    bases = cell["arms"]["bases"]
+    return {
+        "bases": {arm: {"xyz": bases[arm]["xyz"], "rpy": bases[arm]["rpy"]} for arm in bases},
+        "tcp_offset": cell["gripper"]["tcp_offset"],
+        "workspace": cell["workspace"],
+    }
+
+
+def _joint_names(cell_file: Path) -> list[str]:
+    cell = load_cell_yaml(cell_file)
+    return [
+        f"{arm}_{suffix}"
+        for arm in cell["arms"]["names"]
+        for suffix in cell["arms"]["joint_suffixes"]
+    ]
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    """``sdar generate``: write a generated instance."""
+    limits = load_limits(args.cell)
+    options = GeneratorOptions(density=args.density, cylinder_fraction=args.cylinders)
+    instance = generate(args.category, args.objects, args.seed, limits, options)
+    save_instance(instance, args.out)
+    print(f"wrote {args.out}: {instance.name}, {len(instance.objects)} objects")
+    return 0
+
+
+def task_only_document(instance, limits, cell_file: Path, seed: int) -> tuple[dict, bool]:
+    """Plan an instance with SDAR-T alone and build its ``sdar-plan/1`` document."""
+    options = TaskPlannerOptions(margin=limits.clearance)
+    result = plan_task_only(instance, limits, options=options, rng=np.random.default_rng(seed))
+    b = result.bounds
+    metrics = {
+        "actions": result.actions,
+        "action_lower_bound": b.action_lower_bound,
+        "single_arm_actions": b.single_arm_actions,
+        "single_arm_actions_exact": b.mfvs_exact,
+        "buffer_actions": result.buffer_moves,
+        "steps": len(result.steps),
+        "step_lower_bound": b.step_lower_bound,
+        "plan_time_s": round(result.plan_time_s, 6),
+        "modes": {},
+    }
+    doc = plan_document(
+        instance_name=instance.name,
+        success=result.success,
+        status=result.status,
+        message=result.message,
+        cell=_cell_summary(cell_file),
+        joint_names=_joint_names(cell_file),
+        metrics=metrics,
+        steps=result.steps,
+    )
+    return doc, result.success
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """``sdar plan``: plan an instance and write a ``sdar-plan/1`` file."""
+    limits = load_limits(args.cell)
+    instance = load_instance(args.instance, limits)
+    if not args.task_only:
+        raise CliError(
+            "full task and motion planning needs SDAR-M, which is not in this "
+            "build yet; use --task-only"
+        )
+    doc, ok = task_only_document(instance, limits, Path(args.cell), args.seed)
+    write_plan(doc, args.out)
+    m = doc["metrics"]
+    for step in doc["steps"]:
+        moves = ", ".join(
+            f"{mv['arm']}:{mv['object']}{'→buffer' if mv['buffer'] else ''}" for mv in step["moves"]
+        )
+        print(f"step {step['index']:3d} [{step['kind']}] {moves}")
+    print(
+        f"{doc['status']}: {m['actions']} actions (lower bound {m['action_lower_bound']}, "
+        f"single-arm optimum {m['single_arm_actions']}), {m['steps']} steps "
+        f"(lower bound {m['step_lower_bound']}); wrote {args.out}"
+    )
+    if not ok:
+        raise CliError(doc["message"])
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``sdar``."""
+    parser = argparse.ArgumentParser(prog="sdar", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--cell", type=Path, default=None, help="cell description (default: config/cell.yaml)"
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    gen = sub.add_parser("generate", help="generate an instance")
+    gen.add_argument("--category", required=True, type=str.upper, choices=CATEGORIES)
+    gen.add_argument("--objects", required=True, type=int)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument(
+        "--density", type=float, default=0.7, help="fraction of grid slots in use, (0, 1]"
+    )
+    gen.add_argument(
+        "--cylinders", type=float, default=0.3, help="fraction of cylinders (shape mix)"
+    )
+    gen.add_argument("--out", required=True, type=Path)
+    gen.set_defaults(func=cmd_generate)
+
+    plan = sub.add_parser("plan", help="plan an instance, write sdar-plan/1 JSON")
+    plan.add_argument("instance", type=Path)
+    plan.add_argument("--out", required=True, type=Path)
+    plan.add_argument("--task-only", action="store_true", help="SDAR-T alone (no trajectories)")
+    plan.add_argument("--seed", type=int, default=0, help="seed for buffer/grasp sampling")
+    plan.set_defaults(func=cmd_plan)
+
+    bench = sub.add_parser("bench", help="benchmarks")
+    bench.add_argument(
+        "--task",
+        action="store_true",
+        help="SDAR-T symbolic benchmark (actions, steps, per-step time)",
+    )
+    bench.add_argument("--json", action="store_true", help="print JSON")
+    bench.add_argument("--seeds", type=int, default=10)
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    return run_bench(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        if args.cell is None:
+            args.cell = default_cell_file()
+        return int(args.func(args))
+    except (CliError, ValueError, FileNotFoundError) as err:
+        print(f"sdar {args.command}: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
