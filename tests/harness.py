@@ -1,0 +1,91 @@
+"""System-test harness: real node executables as separate processes, plus rclpy helpers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = REPO / "install"
+
+# Named timeouts [s]: how long the tests wait for each kind of event.
+NODE_START_TIMEOUT = 30.0
+SERVICE_CALL_TIMEOUT = 30.0
+PROCESS_EXIT_TIMEOUT = 10.0
+
+
+def executable(package: str, name: str) -> Path:
+    """What ``ros2 run package name`` runs."""
+    return INSTALL / package / "lib" / package / name
+
+
+class NodeProcess:
+    """A node executable started in its own process group, log captured to a file."""
+
+    def __init__(self, package: str, name: str, log_dir: Path, params: dict | None = None):
+        exe = executable(package, name)
+        if not os.access(exe, os.X_OK):
+            raise FileNotFoundError(f"{exe} is missing or not executable: run make setup")
+        args = [str(exe)]
+        if params:
+            args.append("--ros-args")
+            for key, value in params.items():
+                args += ["-p", f"{key}:={value}"]
+        self.log_path = log_dir / f"{package}.{name}.log"
+        self._log = open(self.log_path, "w")
+        self.process = subprocess.Popen(
+            args,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=os.environ.copy(),
+        )
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def kill(self) -> None:
+        """Kill abruptly (a crashed process), as a fault-injection tool."""
+        if self.alive():
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait(PROCESS_EXIT_TIMEOUT)
+
+    def stop(self) -> None:
+        """SIGINT, then SIGKILL the whole group if it does not exit in time."""
+        if self.alive():
+            os.killpg(self.process.pid, signal.SIGINT)
+            try:
+                self.process.wait(PROCESS_EXIT_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(PROCESS_EXIT_TIMEOUT)
+        self._log.close()
+
+
+def call_service(node, srv_type, name: str, request, *, timeout: float = SERVICE_CALL_TIMEOUT):
+    """Call a service from the test process, waiting on its future with a named timeout.
+
+    One client per service and node is kept and reused for the node's lifetime.
+    """
+    import rclpy
+
+    clients = node.__dict__.setdefault("_sdar_clients", {})
+    if name not in clients:
+        clients[name] = node.create_client(srv_type, name)
+    client = clients[name]
+    assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+    future = client.call_async(request)
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+    finally:
+        executor.remove_node(node)
+    assert future.done(), f"{name} did not answer within {timeout} s"
+    return future.result()
