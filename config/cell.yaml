@@ -43,14 +43,16 @@ arms:
   collision:
     base:     [[0.0, 0.0, 0.0, 0.0, 0.0, 0.09, 0.075]]
     shoulder: [[0.0, 0.0, -0.06, 0.0, 0.0, 0.07, 0.068]]
-    upper_arm: [[0.0, 0.0, 0.135, 0.425, 0.0, 0.135, 0.058]]
-    forearm:  [[0.0, 0.0, 0.02, 0.3922, 0.0, 0.02, 0.046]]
+    upper_arm: [[0.0, 0.0, 0.135, -0.425, 0.0, 0.135, 0.058]]
+    forearm:  [[0.0, 0.0, 0.02, -0.3922, 0.0, 0.02, 0.046]]
     wrist_1:  [[0.0, 0.0, -0.055, 0.0, 0.0, 0.045, 0.043]]
     wrist_2:  [[0.0, 0.0, -0.05, 0.0, 0.0, 0.045, 0.043]]
     wrist_3:  [[0.0, 0.0, -0.035, 0.0, 0.0, 0.0, 0.040]]
-  # Named configurations (6 joints per arm, base-frame joint angles) [rad].
-  home: [0.0, -1.9, 1.9, -1.5707963267948966, -1.5707963267948966, 0.0]
-  retract: [0.0, -2.3, 2.2, -1.4707963267948966, -1.5707963267948966, 0.0]
+  # Named configurations (6 joints per arm, DH base frame) [rad]: home has the TCP 0.27 m
+  # in front of the base, 0.30 m up, pointing down; retract 0.18 m in front, 0.42 m up
+  # (outside the workspace). Found with the cell's IK (elbow up, wrist down branch).
+  home: [2.6252, -2.2088, 2.0663, -1.4283, -1.5708, -2.0871]
+  retract: [2.3077, -2.3666, 1.7719, -0.9762, -1.5708, -2.4047]
 
 gripper:
   # Robotiq 2F-85 class parallel gripper on the tool flange (tool0, z out of the flange).

@@ -94,13 +94,51 @@ def task_bench(limits: TabletopLimits, seeds: int) -> dict:
     }
 
 
+def micro_bench(cell_file, *, repeats: int = 3) -> dict:
+    """Kinematics and collision throughput on one core (best of ``repeats``)."""
+    from .cell import load_cell
+    from .collision import CollisionScene
+    from .ur_kinematics import DH, forward_kinematics, inverse_kinematics
+
+    cell = load_cell(cell_file)
+    rng = np.random.default_rng(0)
+    dh = DH(cell.dh_d, cell.dh_a, cell.dh_alpha)
+    targets = forward_kinematics(dh, rng.uniform(-np.pi, np.pi, (20000, 6)))
+    ik_best = min(_timed(lambda: inverse_kinematics(dh, targets)) for _ in range(repeats))
+    instance = generate("M", 12, 0, cell.tabletop)
+    scene = CollisionScene(cell, instance.objects)
+    scene.set_object_poses(instance.start)
+    # States around home and across the workspace, as the planners query them.
+    lo, hi = cell.planning_bounds()
+    qs = np.concatenate(
+        [cell.home_q + rng.normal(0, 0.3, (4000, 12)), rng.uniform(lo, hi, (1000, 12))]
+    )
+    col_best = min(_timed(lambda: scene.in_collision_batch(qs)) for _ in range(repeats))
+    return {
+        "ik_queries_per_s": round(len(targets) / ik_best),
+        "ik_branches_per_query": 8,
+        "collision_checks_per_s": round(len(qs) / col_best),
+        "collision_objects": len(instance.objects),
+        "collision_pairs": len(scene.pair_index),
+        "threads": 1,
+    }
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def run_bench(args: argparse.Namespace) -> int:
     """Dispatch ``sdar bench`` options."""
     limits = load_limits(args.cell)
-    if args.task:
+    if args.micro:
+        out = micro_bench(args.cell)
+    elif args.task:
         out = task_bench(limits, args.seeds)
     else:
-        raise ValueError("choose a benchmark: --task")
+        raise ValueError("choose a benchmark: --micro or --task")
     if args.json:
         print(json.dumps(out, indent=2))
     else:

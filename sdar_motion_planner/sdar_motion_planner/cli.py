@@ -141,6 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument(
+        "--micro",
+        action="store_true",
+        help="IK and collision throughput (ik_queries_per_s, collision_checks_per_s)",
+    )
+    bench.add_argument(
         "--task",
         action="store_true",
         help="SDAR-T symbolic benchmark (actions, steps, per-step time)",

@@ -1,0 +1,334 @@
+"""Collision checking of the dual-arm cell with Pinocchio GeometryModel + Coal.
+
+One :class:`CollisionScene` per cell and object set: arm links, grippers,
+fingers, the table and one geometry per object are built once. Moving an
+object changes its placement, attaching it to a gripper changes its parent
+joint and which pairs are active — no rebuild per query. The only contact
+allowed is between a gripper (fingers, palm) and the object it holds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
+
+from .cell import Cell
+from .kinematic_tree import Geom, KinematicTree, build_tree, capsule_frame
+from .urdf import tree_to_urdf
+
+# Objects are shrunk by this much [m] at their base so that one resting on (or held
+# just above) the table does not count as touching it.
+OBJECT_BASE_GAP = 0.001
+
+
+@dataclass(frozen=True, slots=True)
+class Attachment:
+    """An object held by an arm: its pose in that arm's TCP frame (4, 4)."""
+
+    arm: str
+    object_id: int
+    tcp_T_object: npt.NDArray[np.float64]
+
+
+def object_transform(spec: ObjectSpec, pose: Pose2) -> npt.NDArray[np.float64]:
+    """Pose (4, 4) in the `table` frame of the object's centre, resting on the table."""
+    c, s = np.cos(pose.theta), np.sin(pose.theta)
+    t = np.eye(4)
+    t[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    t[:3, 3] = [pose.x, pose.y, 0.5 * spec.height]
+    return t
+
+
+def _object_geometry(spec: ObjectSpec) -> coal.CollisionGeometry:
+    h = spec.height - 2 * OBJECT_BASE_GAP
+    if spec.shape is Shape.CYLINDER:
+        return coal.Cylinder(0.5 * spec.size[0], h)
+    return coal.Box(spec.size[0], spec.size[1], h)
+
+
+class CollisionScene:
+    """The cell's collision model with a fixed set of objects.
+
+    Args:
+        cell: the cell.
+        objects: the objects of the instance (id → spec); their poses are set with
+            :meth:`set_object_poses`.
+    """
+
+    def __init__(self, cell: Cell, objects: Mapping[int, ObjectSpec]) -> None:
+        self.cell = cell
+        self.tree: KinematicTree = build_tree(cell)
+        self.model = pin.buildModelFromXML(tree_to_urdf(self.tree, cell.name))
+        self.data = self.model.createData()
+        self.objects = dict(objects)
+        self._arm_q_index = np.array(
+            [self.model.joints[self.model.getJointId(n)].idx_q for n in cell.joint_names()]
+        )
+        self._finger_q_index = {
+            arm: [
+                self.model.joints[self.model.getJointId(n)].idx_q
+                for n in (
+                    f"{arm}_{cell.gripper.joint_suffix}",
+                    f"{arm}_{cell.gripper.joint_suffix}_mirror",
+                )
+            ]
+            for arm in cell.arms
+        }
+        self.q_full = pin.neutral(self.model)
+        self.geom_model = pin.GeometryModel()
+        self._groups: dict[int, tuple[str, str | None, str]] = {}  # gid -> (group, arm, link)
+        for geom in self.tree.geoms:
+            self._add_geom(geom)
+        self.object_gid: dict[int, int] = {}
+        for oid, spec in sorted(self.objects.items()):
+            gobj = pin.GeometryObject(
+                f"object_{oid}", 0, 0, pin.SE3.Identity(), _object_geometry(spec)
+            )
+            gid = self.geom_model.addGeometryObject(gobj)
+            self.object_gid[oid] = gid
+            self._groups[gid] = ("object", None, "table")
+        self._build_pairs()
+        self.geom_data = pin.GeometryData(self.geom_model)
+        # Broad phase over the geometry AABBs; it honours the active-pair mask.
+        self._broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            self.model, self.geom_model, self.geom_data
+        )
+        self.attachments: dict[str, Attachment] = {}
+        self.poses: dict[int, Pose2] = {}
+        self.on_table: set[int] = set()
+        self._refresh_active_pairs()
+
+    # -- construction -------------------------------------------------------------------------
+    def _add_geom(self, geom: Geom) -> None:
+        frame_id = self.model.getFrameId(geom.link)
+        frame = self.model.frames[frame_id]
+        joint = frame.parentJoint
+        if geom.kind == "capsule":
+            centre, rot, radius, length = capsule_frame(geom.params)
+            shape: coal.CollisionGeometry = coal.Capsule(radius, length)
+            local = pin.SE3(rot, centre)
+        else:
+            shape = coal.Box(*geom.params)
+            local = pin.SE3(np.eye(3), np.asarray(geom.xyz))
+        placement = frame.placement * local
+        gobj = pin.GeometryObject(geom.name, joint, frame_id, placement, shape)
+        gid = self.geom_model.addGeometryObject(gobj)
+        self._groups[gid] = (geom.group, geom.arm, geom.link)
+
+    def _link_index(self, link: str) -> int:
+        order = [
+            "base",
+            "shoulder",
+            "upper_arm",
+            "forearm",
+            "wrist_1",
+            "wrist_2",
+            "wrist_3",
+            "tool0",
+            "finger",
+        ]
+        for k, key in enumerate(order):
+            if key in link:
+                return k
+        return -1
+
+    def _build_pairs(self) -> None:
+        """Every pair that may ever be checked; activity is switched per scene state."""
+        gids = sorted(self._groups)
+        self.pair_index: dict[tuple[int, int], int] = {}
+        for a_i, a in enumerate(gids):
+            for b in gids[a_i + 1 :]:
+                if self._pair_possible(a, b):
+                    self.pair_index[(a, b)] = len(self.pair_index)
+                    self.geom_model.addCollisionPair(pin.CollisionPair(a, b))
+
+    def _pair_possible(self, a: int, b: int) -> bool:
+        ga, arm_a, link_a = self._groups[a]
+        gb, arm_b, link_b = self._groups[b]
+        if ga == "object" and gb == "object":
+            return True  # a held object against the others
+        if "table" in (ga, gb):
+            other, other_link = (gb, link_b) if ga == "table" else (ga, link_a)
+            # The base and shoulder sit on the table by design.
+            return other == "object" or self._link_index(other_link) >= 2
+        if "object" in (ga, gb):
+            return True
+        if arm_a != arm_b:
+            return True
+        # Same arm: links at least three apart in the chain can collide.
+        return abs(self._link_index(link_a) - self._link_index(link_b)) >= 3
+
+    # -- scene state --------------------------------------------------------------------------
+    def set_object_poses(self, poses: Mapping[int, Pose2]) -> None:
+        """Place objects on the table; objects not named are taken off the scene."""
+        for oid in poses:
+            if oid not in self.object_gid:
+                raise ValueError(f"unknown object id {oid} for this collision scene")
+        self.poses = dict(poses)
+        self.on_table = {oid for oid in poses if not self._held(oid)}
+        for oid, pose in poses.items():
+            if self._held(oid):
+                continue
+            gobj = self.geom_model.geometryObjects[self.object_gid[oid]]
+            gobj.parentJoint = 0
+            gobj.parentFrame = 0
+            gobj.placement = pin.SE3(object_transform(self.objects[oid], pose))
+        self._refresh_active_pairs()
+
+    def attach(self, arm: str, object_id: int, tcp_T_object: npt.NDArray[np.float64]) -> None:
+        """Attach ``object_id`` to ``arm``'s TCP (it leaves the table)."""
+        if object_id not in self.object_gid:
+            raise ValueError(f"unknown object id {object_id} for this collision scene")
+        frame_id = self.model.getFrameId(f"{arm}_tcp")
+        frame = self.model.frames[frame_id]
+        gobj = self.geom_model.geometryObjects[self.object_gid[object_id]]
+        gobj.parentJoint = frame.parentJoint
+        gobj.parentFrame = frame_id
+        gobj.placement = frame.placement * pin.SE3(np.asarray(tcp_T_object))
+        self.attachments[arm] = Attachment(arm, object_id, np.asarray(tcp_T_object))
+        self.on_table.discard(object_id)
+        self._refresh_active_pairs()
+
+    def detach(self, arm: str) -> None:
+        """Release what ``arm`` holds (place it with :meth:`set_object_poses`)."""
+        held = self.attachments.pop(arm, None)
+        if held is not None:
+            self.geom_model.geometryObjects[self.object_gid[held.object_id]].parentJoint = 0
+        self._refresh_active_pairs()
+
+    def set_fingers(self, arm: str, opening: float) -> None:
+        """Set an arm's finger opening [m] (distance between the pads)."""
+        travel = 0.5 * (self.cell.gripper.max_opening - opening)
+        lo, hi = self.cell.gripper.joint_range
+        for idx in self._finger_q_index[arm]:
+            self.q_full[idx] = min(max(travel, lo), hi)
+
+    def _held(self, oid: int) -> bool:
+        return any(a.object_id == oid for a in self.attachments.values())
+
+    def _refresh_active_pairs(self) -> None:
+        present = self.on_table | {a.object_id for a in self.attachments.values()}
+        holder = {a.object_id: a.arm for a in self.attachments.values()}
+        gid_to_obj = {gid: oid for oid, gid in self.object_gid.items()}
+        for (a, b), k in self.pair_index.items():
+            if self._pair_active(a, b, gid_to_obj, present, holder):
+                self.geom_data.activateCollisionPair(k)
+            else:
+                self.geom_data.deactivateCollisionPair(k)
+
+    def _pair_active(self, a, b, gid_to_obj, present, holder) -> bool:
+        ga, arm_a, _ = self._groups[a]
+        gb, arm_b, _ = self._groups[b]
+        objs = [gid_to_obj[g] for g in (a, b) if g in gid_to_obj]
+        if any(o not in present for o in objs):
+            return False
+        if ga == "object" and gb == "object":
+            return any(o in holder for o in objs)  # two objects on the table never move
+        if "object" in (ga, gb):
+            (oid,) = objs
+            other_group, other_arm = (gb, arm_b) if ga == "object" else (ga, arm_a)
+            if other_group == "table":
+                return oid in holder
+            if oid in holder and holder[oid] == other_arm and other_group in ("finger", "gripper"):
+                return False  # the grasp itself
+            return True
+        return True
+
+    # -- queries ------------------------------------------------------------------------------
+    def full_q(self, q12: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Pinocchio configuration for 12 arm joints [rad] (fingers as last set)."""
+        q = self.q_full.copy()
+        q[self._arm_q_index] = q12
+        return q
+
+    def in_collision(self, q12: npt.ArrayLike) -> bool:
+        """True when configuration q12 (12,) [rad] collides (broad phase + Coal)."""
+        q = self.q_full
+        q[self._arm_q_index] = q12
+        return bool(pin.computeCollisions(self.model, self.data, self._broadphase, q, True))
+
+    def in_collision_exhaustive(self, q12: npt.ArrayLike) -> bool:
+        """Same as :meth:`in_collision`, every active pair in turn (the tests' reference)."""
+        q = self.q_full
+        q[self._arm_q_index] = q12
+        return bool(
+            pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, True)
+        )
+
+    def colliding_pairs(self, q12: npt.ArrayLike) -> list[tuple[str, str]]:
+        """Names of every colliding pair at q12 (for messages)."""
+        q = self.full_q(q12)
+        pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, False)
+        out = []
+        for k, result in enumerate(self.geom_data.collisionResults):
+            if self.geom_data.activeCollisionPairs[k] and result.isCollision():
+                pair = self.geom_model.collisionPairs[k]
+                out.append(
+                    (
+                        self.geom_model.geometryObjects[pair.first].name,
+                        self.geom_model.geometryObjects[pair.second].name,
+                    )
+                )
+        return out
+
+    def in_collision_batch(self, qs: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Collision flags (N,) for configurations (N, 12) [rad]."""
+        qs = np.asarray(qs, dtype=float)
+        out = np.empty(len(qs), dtype=bool)
+        q = self.q_full
+        for k in range(len(qs)):
+            q[self._arm_q_index] = qs[k]
+            out[k] = pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
+        return out
+
+    def min_distance(self, q12: npt.ArrayLike, *, groups: Iterable[str] | None = None) -> float:
+        """Smallest distance [m] over the active pairs (negative: penetration)."""
+        q = self.full_q(q12)
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
+        dists = [
+            r.min_distance
+            for k, r in enumerate(self.geom_data.distanceResults)
+            if self.geom_data.activeCollisionPairs[k]
+        ]
+        return float(min(dists)) if dists else float("inf")
+
+    def arm_clearance(self, q12: npt.ArrayLike) -> float:
+        """Smallest distance [m] between the two arms (links, grippers, held objects)."""
+        q = self.full_q(q12)
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, q)
+        holder = {a.object_id: a.arm for a in self.attachments.values()}
+        gid_arm = {gid: arm for gid, (_, arm, _) in self._groups.items() if arm is not None}
+        for oid, arm in holder.items():
+            gid_arm[self.object_gid[oid]] = arm
+        best = float("inf")
+        for (a, b), _ in self.pair_index.items():
+            if a in gid_arm and b in gid_arm and gid_arm[a] != gid_arm[b]:
+                req = coal.DistanceRequest()
+                res = coal.DistanceResult()
+                d = coal.distance(
+                    self.geom_model.geometryObjects[a].geometry,
+                    _to_coal(self.geom_data.oMg[a]),
+                    self.geom_model.geometryObjects[b].geometry,
+                    _to_coal(self.geom_data.oMg[b]),
+                    req,
+                    res,
+                )
+                best = min(best, d)
+        return best
+
+    def tcp_pose(self, q12: npt.ArrayLike, arm: str) -> npt.NDArray[np.float64]:
+        """TCP pose (4, 4) in the `table` frame."""
+        q = self.full_q(q12)
+        fid = self.model.getFrameId(f"{arm}_tcp")
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[fid].homogeneous.copy()
+
+
+def _to_coal(m: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(m.rotation, m.translation)
