@@ -15,24 +15,15 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from sdar_task_planner.tabletop import TabletopLimits, limits_from_cell, load_cell_yaml
+from sdar_task_planner.tabletop import TabletopLimits, get_key, limits_from_cell, load_cell_yaml
 
 LINK_NAMES = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
-
-
-def _get(tree: Mapping[str, Any], dotted: str) -> Any:
-    node: Any = tree
-    for part in dotted.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            raise ValueError(f"cell description: missing key '{dotted}'")
-        node = node[part]
-    return node
 
 
 def _array(
     tree: Mapping[str, Any], dotted: str, shape: tuple[int, ...], *, positive: bool = False
 ) -> npt.NDArray[np.float64]:
-    value = _get(tree, dotted)
+    value = get_key(tree, dotted)
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -176,7 +167,7 @@ class Cell:
 
 def cell_from_dict(data: Mapping[str, Any], *, source: Path | None = None) -> Cell:
     """Validate a parsed cell description; errors name the offending key."""
-    arms = tuple(_get(data, "arms.names"))
+    arms = tuple(get_key(data, "arms.names"))
     if arms != ("left", "right"):
         raise ValueError(f"cell description: 'arms.names' must be [left, right], got {list(arms)}")
     bases, xyz_rpy = {}, {}
@@ -185,7 +176,7 @@ def cell_from_dict(data: Mapping[str, Any], *, source: Path | None = None) -> Ce
         rpy = _array(data, f"arms.bases.{arm}.rpy", (3,))
         bases[arm] = transform(xyz, rpy)
         xyz_rpy[arm] = (xyz.tolist(), rpy.tolist())
-    suffixes = tuple(_get(data, "arms.joint_suffixes"))
+    suffixes = tuple(get_key(data, "arms.joint_suffixes"))
     if len(suffixes) != 6 or not all(isinstance(s, str) and s for s in suffixes):
         raise ValueError("cell description: 'arms.joint_suffixes' must be six names")
     lim = "arms.limits"
@@ -212,7 +203,7 @@ def cell_from_dict(data: Mapping[str, Any], *, source: Path | None = None) -> Ce
     collision = {}
     for link in ("base", *LINK_NAMES):
         caps = _array(
-            data, f"arms.collision.{link}", (len(_get(data, f"arms.collision.{link}")), 7)
+            data, f"arms.collision.{link}", (len(get_key(data, f"arms.collision.{link}")), 7)
         )
         if np.any(caps[:, 6] <= 0):
             raise ValueError(f"cell description: 'arms.collision.{link}' radius must be positive")
@@ -229,7 +220,7 @@ def cell_from_dict(data: Mapping[str, Any], *, source: Path | None = None) -> Ce
         finger_width=float(_array(data, f"{g}.finger.width", (), positive=True)),
         finger_thickness=float(_array(data, f"{g}.finger.thickness", (), positive=True)),
         mass=float(_array(data, f"{g}.mass", (), positive=True)),
-        joint_suffix=str(_get(data, f"{g}.joint_suffix")),
+        joint_suffix=str(get_key(data, f"{g}.joint_suffix")),
         joint_range=(float(joint_range[0]), float(joint_range[1])),
         max_speed=float(_array(data, f"{g}.max_speed", (), positive=True)),
     )

@@ -44,7 +44,8 @@ class TabletopLimits:
         return (self.x_range[1] - self.x_range[0]) * (self.y_range[1] - self.y_range[0])
 
 
-def _get(tree: Mapping[str, Any], dotted: str) -> Any:
+def get_key(tree: Mapping[str, Any], dotted: str) -> Any:
+    """The value at a dotted key of a parsed cell description; errors name the key."""
     node: Any = tree
     for part in dotted.split("."):
         if not isinstance(node, Mapping) or part not in node:
@@ -54,7 +55,7 @@ def _get(tree: Mapping[str, Any], dotted: str) -> Any:
 
 
 def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True) -> float:
-    value = _get(tree, dotted)
+    value = get_key(tree, dotted)
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ValueError(f"cell description: '{dotted}' must be a finite number, got {value!r}")
     if positive and value <= 0:
@@ -63,7 +64,7 @@ def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True) -> f
 
 
 def _interval(tree: Mapping[str, Any], dotted: str) -> tuple[float, float]:
-    value = _get(tree, dotted)
+    value = get_key(tree, dotted)
     if (
         not isinstance(value, list | tuple)
         or len(value) != 2
