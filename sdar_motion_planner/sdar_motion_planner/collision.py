@@ -9,7 +9,7 @@ allowed is between a gripper (fingers, palm) and the object it holds.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import coal
@@ -287,7 +287,7 @@ class CollisionScene:
             out[k] = pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
         return out
 
-    def min_distance(self, q12: npt.ArrayLike, *, groups: Iterable[str] | None = None) -> float:
+    def min_distance(self, q12: npt.ArrayLike) -> float:
         """Smallest distance [m] over the active pairs (negative: penetration)."""
         q = self.full_q(q12)
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)

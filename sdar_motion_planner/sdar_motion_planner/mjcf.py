@@ -12,7 +12,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .cell import Cell, rpy_matrix
-from .kinematic_tree import KinematicTree, build_tree, capsule_frame, matrix_to_quat
+from .kinematic_tree import KinematicTree, build_tree, matrix_to_quat
 
 # Servo gains of the position actuators: stiffness [N·m/rad] per joint and damping ratio.
 ARM_KP = (4000.0, 4000.0, 3000.0, 800.0, 800.0, 500.0)
@@ -129,6 +129,3 @@ def tree_to_mjcf(tree: KinematicTree, cell: Cell, *, timestep: float = 0.002) ->
 def cell_mjcf(cell: Cell) -> str:
     """The MJCF of the cell."""
     return tree_to_mjcf(build_tree(cell), cell)
-
-
-__all__ = ["capsule_frame", "cell_mjcf", "tree_to_mjcf"]

@@ -17,10 +17,9 @@ buffer placements never exceeds what an optimal single-arm plan needs.
 from __future__ import annotations
 
 import enum
-import logging
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .arrangement import ObjectSpec, Pose2
 from .dependency_graph import (
@@ -30,8 +29,6 @@ from .dependency_graph import (
     build_dependency_graph,
     classify,
 )
-
-_log = logging.getLogger(__name__)
 
 ARMS = ("left", "right")
 
@@ -181,12 +178,6 @@ class TaskPlannerOptions:
     mfvs_exact_limit: int = 20
 
 
-@dataclass(slots=True)
-class _Scored:
-    key: tuple[float, ...]
-    task: SubTask = field(compare=False)
-
-
 def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
     return 0.5 * (current[oid].x + goal[oid].x)
 
@@ -318,7 +309,8 @@ def _candidates(
 
     independent = set(structure.independent)
     leaves = list(structure.leaves)
-    scored: list[_Scored] = []
+    # (rank key, candidate); the mirrored arm assignment ranks after the preferred one.
+    scored: list[tuple[tuple[float, ...], SubTask]] = []
 
     def add(kind: SubTaskKind, i: int, j: int) -> None:
         to_goal_i = not (succ[i] - {j})
@@ -327,8 +319,9 @@ def _candidates(
         key = (-completions, 2 - completions, kind.value, -_separation(i, j, current, goal), i, j)
         a = ArmTask.move(i, to_buffer=not to_goal_i)
         b = ArmTask.move(j, to_buffer=not to_goal_j)
-        scored.append(_Scored(key, _assign_arms(kind, a, b, current, goal)[0]))
-        scored.append(_Scored((*key[:-2], 1e9, i, j), _assign_arms(kind, a, b, current, goal)[1]))
+        preferred, mirrored = _assign_arms(kind, a, b, current, goal)
+        scored.append((key, preferred))
+        scored.append(((*key[:-2], 1e9, i, j), mirrored))
 
     # 1-2. Objects that can be placed now: independent objects and chain leaves.
     for k, i in enumerate(leaves):
@@ -358,15 +351,15 @@ def _candidates(
             for b in sorted(succ[a] & members):
                 if b in choices:
                     add(SubTaskKind.CYCLE, a, b)
-    scored.sort(key=lambda s: s.key)
+    scored.sort(key=lambda item: item[0])
     seen: set[tuple[int | None, int | None]] = set()
     out: list[SubTask] = []
-    for s in scored:
-        ident = (s.task.left.object_id, s.task.right.object_id)
+    for _, task in scored:
+        ident = (task.left.object_id, task.right.object_id)
         if ident in seen:
             continue
         seen.add(ident)
-        out.append(s.task)
+        out.append(task)
         if len(out) >= options.max_candidates:
             break
     return out
