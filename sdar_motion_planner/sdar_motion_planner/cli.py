@@ -1,7 +1,7 @@
 """``sdar``: the offline command line of the suite (no ROS needed).
 
-Subcommands: ``generate``, ``plan`` (``--task-only`` for SDAR-T alone) and
-``bench``. Every subcommand exits non-zero with a one-line reason on bad input.
+Subcommands: ``generate``, ``plan`` (``--task-only`` for SDAR-T alone),
+``validate`` and ``bench``. Every subcommand exits non-zero with a one-line reason on bad input.
 """
 
 from __future__ import annotations
@@ -88,10 +88,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     limits = load_limits(args.cell)
     instance = load_instance(args.instance, limits)
     if not args.task_only:
-        raise CliError(
-            "full task and motion planning needs SDAR-M, which is not in this "
-            "build yet; use --task-only"
-        )
+        return _plan_full(args, instance)
     doc, ok = task_only_document(instance, limits, Path(args.cell), args.seed)
     write_plan(doc, args.out)
     m = doc["metrics"]
@@ -107,6 +104,62 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )
     if not ok:
         raise CliError(doc["message"])
+    return 0
+
+
+def _plan_full(args: argparse.Namespace, instance) -> int:
+    from .cell import load_cell
+    from .sdar_m import MotionOptions
+    from .tamp import plan_instance
+
+    cell = load_cell(args.cell)
+
+    def progress(step) -> None:
+        moves = ", ".join(
+            f"{m.arm}:{m.object_id}{'→buffer' if m.to_buffer else ''}" for m in step.moves
+        )
+        print(
+            f"step {step.index:3d} [{step.kind}, {step.mode}] {moves}  "
+            f"plan {step.plan_time_s:.3f} s, motion {step.extra['trajectory']['t'][-1]:.2f} s",
+            flush=True,
+        )
+
+    result = plan_instance(
+        instance,
+        cell,
+        seed=args.seed,
+        progress=progress,
+        motion_options=MotionOptions(allow_fallbacks=not args.no_fallbacks),
+    )
+    write_plan(result.document(instance, cell), args.out)
+    m = result.metrics
+    if not result.success:
+        raise CliError(f"{result.status}: {result.message} (partial plan in {args.out})")
+    print(
+        f"SUCCEEDED: {m['steps']} steps (lower bound {m['step_lower_bound']}), "
+        f"{m['actions']} actions, makespan {m['makespan_s']:.1f} s, planning "
+        f"{m['plan_time_s']:.2f} s (IK {m['ik_time_s']:.2f} s); modes {m['modes']}; "
+        f"wrote {args.out}"
+    )
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """``sdar validate``: replay a plan against its instance; exit 0 only when it holds."""
+    from sdar_task_planner.plan_format import read_plan
+
+    from .cell import load_cell
+    from .validate import PlanViolation, validate_plan
+
+    cell = load_cell(args.cell)
+    instance = load_instance(args.instance, cell.tabletop)
+    plan = read_plan(args.plan)
+    try:
+        validate_plan(instance, plan, cell)
+    except PlanViolation as err:
+        raise CliError(f"invalid plan: {err}") from None
+    steps = len(plan["steps"])
+    print(f"valid: {steps} steps, every object at its goal, collision-free, within limits")
     return 0
 
 
@@ -137,7 +190,17 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", required=True, type=Path)
     plan.add_argument("--task-only", action="store_true", help="SDAR-T alone (no trajectories)")
     plan.add_argument("--seed", type=int, default=0, help="seed for buffer/grasp sampling")
+    plan.add_argument(
+        "--no-fallbacks",
+        action="store_true",
+        help="synchronous motion only (no ARMUNTANGLE, no sequential mode)",
+    )
     plan.set_defaults(func=cmd_plan)
+
+    val = sub.add_parser("validate", help="replay and check a sdar-plan/1 file")
+    val.add_argument("instance", type=Path)
+    val.add_argument("plan", type=Path)
+    val.set_defaults(func=cmd_validate)
 
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument(

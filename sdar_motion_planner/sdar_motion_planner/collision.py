@@ -22,8 +22,9 @@ from .cell import Cell
 from .kinematic_tree import Geom, KinematicTree, build_tree, capsule_frame
 from .urdf import tree_to_urdf
 
-# Objects are shrunk by this much [m] at their base so that one resting on (or held
-# just above) the table does not count as touching it.
+# Each object's collision shape starts this far [m] above its base (plus the scene's
+# margin), so that an object resting on the table — or held right above it — does not
+# count as touching it. Its top stays where the real top is.
 OBJECT_BASE_GAP = 0.001
 
 
@@ -45,8 +46,8 @@ def object_transform(spec: ObjectSpec, pose: Pose2) -> npt.NDArray[np.float64]:
     return t
 
 
-def _object_geometry(spec: ObjectSpec) -> coal.CollisionGeometry:
-    h = spec.height - 2 * OBJECT_BASE_GAP
+def _object_geometry(spec: ObjectSpec, gap: float) -> coal.CollisionGeometry:
+    h = spec.height - gap
     if spec.shape is Shape.CYLINDER:
         return coal.Cylinder(0.5 * spec.size[0], h)
     return coal.Box(spec.size[0], spec.size[1], h)
@@ -59,9 +60,14 @@ class CollisionScene:
         cell: the cell.
         objects: the objects of the instance (id → spec); their poses are set with
             :meth:`set_object_poses`.
+        margin: security margin [m]: geometries closer than this count as colliding.
+            Planners use a few millimetres so that discretely checked motions keep a
+            buffer between checked states; the plan checker uses 0 (exact contact).
     """
 
-    def __init__(self, cell: Cell, objects: Mapping[int, ObjectSpec]) -> None:
+    def __init__(
+        self, cell: Cell, objects: Mapping[int, ObjectSpec], *, margin: float = 0.0
+    ) -> None:
         self.cell = cell
         self.tree: KinematicTree = build_tree(cell)
         self.model = pin.buildModelFromXML(tree_to_urdf(self.tree, cell.name))
@@ -82,19 +88,25 @@ class CollisionScene:
         }
         self.q_full = pin.neutral(self.model)
         self.geom_model = pin.GeometryModel()
+        self._gap = OBJECT_BASE_GAP + margin
+        # The shape's centre sits gap/2 above the object's centre (the base is trimmed).
+        self._shape_offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5 * self._gap]))
         self._groups: dict[int, tuple[str, str | None, str]] = {}  # gid -> (group, arm, link)
         for geom in self.tree.geoms:
             self._add_geom(geom)
         self.object_gid: dict[int, int] = {}
         for oid, spec in sorted(self.objects.items()):
             gobj = pin.GeometryObject(
-                f"object_{oid}", 0, 0, pin.SE3.Identity(), _object_geometry(spec)
+                f"object_{oid}", 0, 0, pin.SE3.Identity(), _object_geometry(spec, self._gap)
             )
             gid = self.geom_model.addGeometryObject(gobj)
             self.object_gid[oid] = gid
             self._groups[gid] = ("object", None, "table")
         self._build_pairs()
         self.geom_data = pin.GeometryData(self.geom_model)
+        self.margin = margin
+        for request in self.geom_data.collisionRequests:
+            request.security_margin = margin
         # Broad phase over the geometry AABBs; it honours the active-pair mask.
         self._broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
             self.model, self.geom_model, self.geom_data
@@ -178,7 +190,7 @@ class CollisionScene:
             gobj = self.geom_model.geometryObjects[self.object_gid[oid]]
             gobj.parentJoint = 0
             gobj.parentFrame = 0
-            gobj.placement = pin.SE3(object_transform(self.objects[oid], pose))
+            gobj.placement = pin.SE3(object_transform(self.objects[oid], pose)) * self._shape_offset
         self._refresh_active_pairs()
 
     def attach(self, arm: str, object_id: int, tcp_T_object: npt.NDArray[np.float64]) -> None:
@@ -190,7 +202,7 @@ class CollisionScene:
         gobj = self.geom_model.geometryObjects[self.object_gid[object_id]]
         gobj.parentJoint = frame.parentJoint
         gobj.parentFrame = frame_id
-        gobj.placement = frame.placement * pin.SE3(np.asarray(tcp_T_object))
+        gobj.placement = frame.placement * pin.SE3(np.asarray(tcp_T_object)) * self._shape_offset
         self.attachments[arm] = Attachment(arm, object_id, np.asarray(tcp_T_object))
         self.on_table.discard(object_id)
         self._refresh_active_pairs()

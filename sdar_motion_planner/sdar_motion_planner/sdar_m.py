@@ -1,0 +1,670 @@
+"""SDAR-M (paper Alg. 2): pick the best candidate sub-task and plan its dual-arm motion.
+
+For every candidate SDAR-T offers, each arm's options (grasp × target, buffers
+sampled where needed) go through one batched IK call; options are ranked by an
+estimated synchronised duration, pairs are checked for collisions at their key
+configurations (SELECTBESTTASK), and the best pair is planned as six
+synchronous phases — transit, descend, (close) lift, transfer, descend, (open)
+retreat — each a 12-DoF path (direct, else OMPL) timed with Ruckig.
+Fallbacks: ARMUNTANGLE (both arms first to their retract configurations, then
+plan again), then sequential single-arm execution; then the next candidate.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from sdar_task_planner.arrangement import ObjectSpec, Pose2
+from sdar_task_planner.buffers import sample_buffers
+from sdar_task_planner.geometry import footprints_conflict
+from sdar_task_planner.sdar_t import ARMS, ArmAction, ArmTask, SubTask, SubTaskKind, TaskPlan
+
+from .arm_ik import arm_ik
+from .cell import Cell
+from .collision import CollisionScene
+from .grasps import Grasp, fingers_clear, sample_grasps
+from .path_planning import PathOptions, plan_path, segment_free
+from .timing import TimedTrajectory, concatenate, hold, time_polyline
+
+_log = logging.getLogger(__name__)
+
+
+class Mode(enum.Enum):
+    """How a step was executed (plan-file ``mode``)."""
+
+    SYNCHRONOUS = "synchronous"
+    UNTANGLED = "untangled"
+    SEQUENTIAL = "sequential"
+
+
+class StepStatus(enum.Enum):
+    """Outcome of planning one step."""
+
+    SUCCESS = 0
+    INVALID_REQUEST = 1
+    START_IN_COLLISION = 2
+    NO_FEASIBLE_GRASP = 3
+    PLANNING_FAILED = 4
+
+
+@dataclass(frozen=True, slots=True)
+class MotionOptions:
+    """SDAR-M options.
+
+    Attributes:
+        approach_angles: grasp tilt schedule [rad], top-down first (Fig. 3).
+        cylinder_yaws: closing directions sampled around a cylinder.
+        buffer_candidates: k buffer poses sampled per buffered object.
+        options_per_arm: best single-arm options kept for pairing.
+        gripper_time: dwell while a gripper closes or opens [s].
+        collision_margin: clearance [m] every planned state keeps (the checker's is 0).
+        dt: trajectory sample period [s].
+        allow_fallbacks: use ARMUNTANGLE and sequential mode.
+        path: path-planning options.
+    """
+
+    approach_angles: tuple[float, ...] = (0.0, 0.3, 0.6)
+    cylinder_yaws: int = 8
+    buffer_candidates: int = 6
+    options_per_arm: int = 8
+    gripper_time: float = 0.4
+    collision_margin: float = 0.003
+    dt: float = 0.01
+    allow_fallbacks: bool = True
+    path: PathOptions = field(default_factory=lambda: PathOptions(resolution=0.01))
+
+
+@dataclass(frozen=True)
+class ArmOption:
+    """One arm's instantiated task: object, grasp, target and the four key configurations."""
+
+    arm: str
+    object_id: int
+    grasp: Grasp
+    from_pose: Pose2
+    to_pose: Pose2
+    to_buffer: bool
+    q: npt.NDArray[np.float64]  # (4, 6): pre-pick, pick, pre-place, place [rad]
+    cost: float
+
+
+@dataclass(frozen=True)
+class GripperEvent:
+    """A gripper command at ``t`` [s] from the step's start."""
+
+    t: float
+    arm: str
+    action: str  # "close" | "open"
+    object_id: int
+    opening: float  # finger opening after the command [m]
+
+
+@dataclass
+class StepResult:
+    """SDAR-M's answer for one step."""
+
+    status: StepStatus
+    message: str = ""
+    sub_task: SubTask | None = None
+    candidate_index: int = -1
+    mode: Mode | None = None
+    options: dict[str, ArmOption] = field(default_factory=dict)
+    trajectory: TimedTrajectory | None = None
+    gripper_events: list[GripperEvent] = field(default_factory=list)
+    ik_time_s: float = 0.0
+    motion_time_s: float = 0.0
+    plan_time_s: float = 0.0
+
+    @property
+    def final_q(self) -> npt.NDArray[np.float64]:
+        """Configuration (12,) at the end of the step [rad]."""
+        assert self.trajectory is not None
+        return self.trajectory.q[-1]
+
+
+class MotionPlanner:
+    """SDAR-M for one cell and one set of objects."""
+
+    def __init__(
+        self,
+        cell: Cell,
+        objects: Mapping[int, ObjectSpec],
+        options: MotionOptions | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.cell = cell
+        self.objects = dict(objects)
+        self.options = options or MotionOptions()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.scene = CollisionScene(cell, objects, margin=self.options.collision_margin)
+        self.lower, self.upper = cell.planning_bounds()
+        self._grasps = {
+            oid: sample_grasps(
+                cell,
+                spec,
+                approach_angles=self.options.approach_angles,
+                cylinder_yaws=self.options.cylinder_yaws,
+            )
+            for oid, spec in objects.items()
+        }
+        # Finger opening [m] each gripper was last left at (fully open at start-up).
+        self.openings = {arm: cell.gripper.max_opening for arm in ARMS}
+
+    # -- scene helpers ----------------------------------------------------------------------
+    def _scene_state(
+        self,
+        on_table: Mapping[int, Pose2],
+        held: Mapping[str, ArmOption] | None = None,
+        openings: Mapping[str, float] | None = None,
+    ) -> None:
+        for arm in ARMS:
+            self.scene.detach(arm)
+        self.scene.set_object_poses(on_table)
+        for arm, opt in (held or {}).items():
+            self.scene.set_fingers(arm, opt.grasp.width)
+            self.scene.attach(arm, opt.object_id, np.linalg.inv(opt.grasp.object_T_tcp))
+        for arm in ARMS:
+            if arm not in (held or {}):
+                self.scene.set_fingers(
+                    arm, (openings or {}).get(arm, self.cell.gripper.max_opening)
+                )
+
+    # -- entry point ------------------------------------------------------------------------
+    def plan_step(
+        self,
+        task_plan: TaskPlan,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q_start: npt.ArrayLike,
+    ) -> StepResult:
+        """Choose and plan one candidate of ``task_plan`` (both arms TO_START).
+
+        Args:
+            task_plan: SDAR-T's candidates, best first.
+            current: poses of every object on the table.
+            goal: goal poses (buffers avoid the goals of unfinished objects).
+            q_start: current 12 joint positions [rad], left then right.
+        """
+        t_all = time.perf_counter()
+        q_start = np.asarray(q_start, dtype=float)
+        if q_start.shape != (12,) or not np.all(np.isfinite(q_start)):
+            return StepResult(
+                StepStatus.INVALID_REQUEST,
+                f"joint state must be 12 finite values, got shape {q_start.shape}",
+            )
+        unknown = sorted(set(current) - set(self.objects))
+        if unknown:
+            return StepResult(StepStatus.INVALID_REQUEST, f"unknown object id(s) {unknown}")
+        if not task_plan.candidates:
+            return StepResult(StepStatus.INVALID_REQUEST, "the task plan has no candidates")
+        self._scene_state(current, openings=self.openings)
+        if self.scene.in_collision(q_start):
+            pairs = self.scene.colliding_pairs(q_start)
+            return StepResult(
+                StepStatus.START_IN_COLLISION, f"start configuration in collision: {pairs[:3]}"
+            )
+        ik_time = motion_time = 0.0
+        reasons = []
+        candidates = list(task_plan.candidates)
+        if self.options.allow_fallbacks:
+            candidates += self._single_arm_candidates(candidates, current, goal)
+        for index, candidate in enumerate(candidates):
+            t0 = time.perf_counter()
+            pairs, why = self._select(candidate, current, goal, q_start)
+            ik_time += time.perf_counter() - t0
+            if not pairs:
+                reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
+                continue
+            t0 = time.perf_counter()
+            for options in pairs:
+                result = self._plan_motion(options, current, q_start)
+                if result is not None:
+                    motion_time += time.perf_counter() - t0
+                    for arm, opt in result.options.items():
+                        self.openings[arm] = opt.grasp.opening
+                    result.sub_task, result.candidate_index = candidate, index
+                    result.ik_time_s, result.motion_time_s = ik_time, motion_time
+                    result.plan_time_s = time.perf_counter() - t_all
+                    return result
+            motion_time += time.perf_counter() - t0
+            reasons.append(f"candidate {index} {candidate.object_ids}: motion planning failed")
+        status = (
+            StepStatus.NO_FEASIBLE_GRASP
+            if all("no collision-free" in r or "unreachable" in r for r in reasons)
+            else StepStatus.PLANNING_FAILED
+        )
+        return StepResult(
+            status,
+            "; ".join(reasons[:4]),
+            ik_time_s=ik_time,
+            motion_time_s=motion_time,
+            plan_time_s=time.perf_counter() - t_all,
+        )
+
+    def _single_arm_candidates(
+        self, candidates: list[SubTask], current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+    ) -> list[SubTask]:
+        """Last resort: one object of the candidates alone, the other arm retracted.
+
+        The object goes to its goal when that is free of every other object, else to a
+        buffer. It costs a step but keeps the rearrangement going when no pair works.
+        """
+        out, seen = [], set()
+        for candidate in candidates:
+            for oid in candidate.object_ids:
+                if oid in seen:
+                    continue
+                seen.add(oid)
+                blocked = any(
+                    footprints_conflict(
+                        self.objects[oid],
+                        goal[oid],
+                        self.objects[j],
+                        p,
+                        margin=self.cell.tabletop.clearance,
+                    )
+                    for j, p in current.items()
+                    if j != oid
+                )
+                task = ArmTask.move(oid, to_buffer=blocked)
+                near_left = current[oid].x + goal[oid].x <= 0.0
+                arms = [
+                    SubTask(SubTaskKind.SINGLE, task, ArmTask.retract()),
+                    SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
+                ]
+                out += arms if near_left else arms[::-1]
+        return out
+
+    # -- SELECTBESTTASK ---------------------------------------------------------------------
+    def _arm_options(
+        self,
+        arm: str,
+        oid: int,
+        targets: list[Pose2],
+        to_buffer: bool,
+        current: Mapping[int, Pose2],
+        seed: npt.NDArray[np.float64],
+        neighbours_at_place: Mapping[int, Pose2],
+    ) -> list[ArmOption]:
+        spec = self.objects[oid]
+        start = current[oid]
+        neighbours = {j: p for j, p in current.items() if j != oid}
+        grasps = [
+            g
+            for g in self._grasps[oid]
+            if fingers_clear(self.cell, g, spec, start, objects=self.objects, neighbours=neighbours)
+        ]
+        combos = [
+            (g, t)
+            for g in grasps
+            for t in targets
+            if fingers_clear(
+                self.cell, g, spec, t, objects=self.objects, neighbours=neighbours_at_place
+            )
+        ]
+        if not combos:
+            return []
+        lift = np.eye(4)
+        lift[2, 3] = self.cell.approach_height
+        poses = []
+        for g, target in combos:
+            pick, place = g.tcp_at(spec, start), g.tcp_at(spec, target)
+            poses += [lift @ pick, pick, lift @ place, place]
+        q, usable = arm_ik(self.cell, arm, np.array(poses), seed=seed)
+        q = q.reshape(len(combos), 4, 8, 6)
+        usable = usable.reshape(len(combos), 4, 8)
+        out = []
+        for k, (g, target) in enumerate(combos):
+            chosen, ref, cost = [], seed, 0.0
+            for stage in range(4):
+                dist = np.where(
+                    usable[k, stage],
+                    np.max(np.abs(q[k, stage] - ref) / self.cell.limits.velocity, axis=1),
+                    np.inf,
+                )
+                b = int(np.argmin(dist))
+                if not np.isfinite(dist[b]) or (stage in (1, 3) and dist[b] > 0.5):
+                    break  # a vertical descent must stay on one IK branch
+                chosen.append(q[k, stage, b])
+                cost += float(dist[b])
+                ref = q[k, stage, b]
+            if len(chosen) == 4:
+                out.append(
+                    ArmOption(
+                        arm,
+                        oid,
+                        g,
+                        start,
+                        target,
+                        to_buffer,
+                        np.array(chosen),
+                        cost + 0.3 * g.approach_angle,
+                    )
+                )
+        out.sort(key=lambda o: o.cost)
+        return out[: self.options.options_per_arm]
+
+    def _select(
+        self,
+        candidate: SubTask,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q_start: npt.NDArray[np.float64],
+    ) -> tuple[list[dict[str, ArmOption]], str]:
+        """Ranked collision-checked option pairs for one candidate, or a reason."""
+        lifted = set(candidate.object_ids)
+        remaining = {i: p for i, p in current.items() if i not in lifted}
+        unfinished = {
+            j: goal[j]
+            for j in goal
+            if j in current and not current[j].close_to(goal[j], position_tol=1e-4, angle_tol=1e-4)
+        }
+        per_arm: dict[str, list[ArmOption | None]] = {}
+        seeds = {"left": q_start[:6], "right": q_start[6:]}
+        goal_targets = []
+        order = sorted(ARMS, key=lambda a: candidate.arm(a).to_buffer)
+        for arm in order:
+            task = candidate.arm(arm)
+            if task.action is not ArmAction.PICK_AND_PLACE or task.object_id is None:
+                per_arm[arm] = [None]
+                continue
+            oid = task.object_id
+            if task.to_buffer:
+                extra = tuple((self.objects[o], p) for o, p in goal_targets)
+                targets = sample_buffers(
+                    self.objects[oid],
+                    objects=self.objects,
+                    occupied=remaining,
+                    avoid_goals={j: p for j, p in unfinished.items() if j != oid},
+                    limits=self.cell.tabletop,
+                    near=(goal[oid].x, goal[oid].y),
+                    rng=self.rng,
+                    count=self.options.buffer_candidates,
+                    extra_occupied=extra,
+                )
+                if not targets:
+                    return [], f"no free buffer for object {oid}"
+            else:
+                targets = [goal[oid]]
+                goal_targets.append((oid, goal[oid]))
+            neighbours = dict(remaining)
+            for o, p in goal_targets:
+                if o != oid:
+                    neighbours[o] = p
+            opts = self._arm_options(
+                arm, oid, targets, task.to_buffer, current, seeds[arm], neighbours
+            )
+            if not opts:
+                return [], f"object {oid} unreachable by the {arm} arm with any grasp"
+            per_arm[arm] = opts
+        pairs = []
+        for lo in per_arm["left"]:
+            for ro in per_arm["right"]:
+                if (
+                    lo is not None
+                    and ro is not None
+                    and lo.to_buffer
+                    and ro.to_buffer
+                    and lo.to_pose.close_to(ro.to_pose, position_tol=0.08, angle_tol=10.0)
+                ):
+                    continue  # two buffers on the same spot
+                pairs.append({k: v for k, v in (("left", lo), ("right", ro)) if v is not None})
+        pairs.sort(key=lambda p: max((o.cost for o in p.values()), default=0.0))
+        checked = []
+        for p in pairs:
+            idle = "retract" if len(p) == 1 else "stay"  # one object: the other arm retracts
+            if self._key_configurations_free(p, current, q_start, idle=idle):
+                checked.append(p)
+                if len(checked) >= 3:
+                    break
+        if not checked and self.options.allow_fallbacks and len(per_arm) == 2:
+            # No synchronous pair: keep pairs whose arms are each free alone (sequential),
+            # the second arm checked in the arrangement the first one leaves.
+            for p in pairs:
+                if len(p) == 2 and self._sequential_free(p, current, q_start):
+                    checked.append(p)
+                    if len(checked) >= 3:
+                        break
+        if not checked:
+            return [], "no collision-free pair of grasps (arm-arm or arm-object at pick/place)"
+        return checked, ""
+
+    def _configs(
+        self,
+        options: Mapping[str, ArmOption],
+        stage: int,
+        q_start: npt.NDArray[np.float64],
+        *,
+        idle: str = "stay",
+    ) -> np.ndarray:
+        q = q_start.copy()
+        for k, arm in enumerate(ARMS):
+            if arm in options:
+                q[6 * k : 6 * k + 6] = options[arm].q[stage]
+            elif idle == "retract":
+                q[6 * k : 6 * k + 6] = self.cell.retract
+        return q
+
+    def _key_configurations_free(
+        self,
+        options: Mapping[str, ArmOption],
+        current: Mapping[int, Pose2],
+        q_start,
+        *,
+        idle: str = "stay",
+    ) -> bool:
+        self._scene_state(current, openings={a: o.grasp.opening for a, o in options.items()})
+        if any(
+            self.scene.in_collision(self._configs(options, s, q_start, idle=idle)) for s in (0, 1)
+        ):
+            return False
+        lifted = {o.object_id for o in options.values()}
+        self._scene_state({i: p for i, p in current.items() if i not in lifted}, held=options)
+        return not any(
+            self.scene.in_collision(self._configs(options, s, q_start, idle=idle))
+            for s in (0, 1, 2, 3)
+        )
+
+    def _sequential_free(
+        self, options: Mapping[str, ArmOption], current: Mapping[int, Pose2], q_start
+    ) -> bool:
+        order = self._sequential_order(options, current)
+        if order is None:
+            return False
+        first, second = order
+        if not self._key_configurations_free(
+            {first: options[first]}, current, q_start, idle="retract"
+        ):
+            return False
+        after = dict(current)
+        after[options[first].object_id] = options[first].to_pose
+        return self._key_configurations_free(
+            {second: options[second]}, after, q_start, idle="retract"
+        )
+
+    def _sequential_order(
+        self, options: Mapping[str, ArmOption], current: Mapping[int, Pose2]
+    ) -> tuple[str, str] | None:
+        """Arm order for sequential execution, or None when neither order works (a swap).
+
+        An arm whose target overlaps the other arm's object must wait for it.
+        """
+
+        def blocks(first: str, second: str) -> bool:
+            a, b = options[first], options[second]
+            return footprints_conflict(
+                self.objects[a.object_id],
+                a.to_pose,
+                self.objects[b.object_id],
+                current[b.object_id],
+                margin=self.cell.tabletop.clearance,
+            )
+
+        for order in (("left", "right"), ("right", "left")):
+            if not blocks(*order):
+                return order
+        return None
+
+    # -- motion -----------------------------------------------------------------------------
+    def _plan_motion(
+        self,
+        options: dict[str, ArmOption],
+        current: Mapping[int, Pose2],
+        q_start: npt.NDArray[np.float64],
+    ) -> StepResult | None:
+        attempts = [(Mode.SYNCHRONOUS, False)]
+        if self.options.allow_fallbacks:
+            attempts += [(Mode.UNTANGLED, True)]
+        idle = "retract" if len(options) == 1 else "stay"  # one object left: other arm retracts
+        for mode, untangle in attempts:
+            plan = self._phases(options, current, q_start, untangle=untangle, idle=idle)
+            if plan is not None:
+                traj, events = plan
+                return StepResult(
+                    StepStatus.SUCCESS,
+                    "",
+                    mode=mode,
+                    options=options,
+                    trajectory=traj,
+                    gripper_events=events,
+                )
+        if self.options.allow_fallbacks and len(options) == 2:
+            plan = self._sequential(options, current, q_start)
+            if plan is not None:
+                traj, events = plan
+                return StepResult(
+                    StepStatus.SUCCESS,
+                    "",
+                    mode=Mode.SEQUENTIAL,
+                    options=options,
+                    trajectory=traj,
+                    gripper_events=events,
+                )
+        return None
+
+    def _time(self, waypoints: np.ndarray) -> TimedTrajectory:
+        lim = self.cell.limits
+        return time_polyline(
+            waypoints,
+            max_velocity=np.concatenate([lim.velocity] * 2),
+            max_acceleration=np.concatenate([lim.acceleration] * 2),
+            max_jerk=np.concatenate([lim.jerk] * 2),
+            dt=self.options.dt,
+        )
+
+    def _path(
+        self, qa: np.ndarray, qb: np.ndarray, *, direct_only: bool = False
+    ) -> np.ndarray | None:
+        if direct_only:
+            if segment_free(self.scene, qa, qb, self.options.path.resolution):
+                return np.stack([qa, qb])
+            return None
+        return plan_path(
+            self.scene, qa, qb, lower=self.lower, upper=self.upper, options=self.options.path
+        )
+
+    def _phases(
+        self,
+        options: Mapping[str, ArmOption],
+        current: Mapping[int, Pose2],
+        q_start: np.ndarray,
+        *,
+        untangle: bool,
+        idle: str = "stay",
+    ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
+        """The six synchronous phases (optionally preceded by ARMUNTANGLE)."""
+        parts: list[TimedTrajectory] = []
+        openings = {a: o.grasp.opening for a, o in options.items()}
+        # Pre-shape: each acting gripper opens to its grasp opening as the step starts;
+        # during the transit it may still be anywhere between the old and new opening.
+        events = [
+            GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening) for a, o in options.items()
+        ]
+        transit = {a: max(self.openings[a], openings.get(a, 0.0)) for a in ARMS}
+        q = q_start
+        self._scene_state(current, openings=transit)
+        if untangle:
+            safe = self.cell.retract_q
+            path = self._path(q, safe)
+            if path is None:
+                return None
+            parts.append(self._time(path))
+            q = safe
+        lifted = {o.object_id for o in options.values()}
+        after_pick = {i: p for i, p in current.items() if i not in lifted}
+        placed = dict(after_pick)
+        placed.update({o.object_id: o.to_pose for o in options.values()})
+
+        def leg(target_stage: int, *, direct: bool) -> bool:
+            nonlocal q
+            target = self._configs(options, target_stage, q_start, idle=idle)
+            path = self._path(q, target, direct_only=direct)
+            if path is None:
+                return False
+            timed = self._time(path)
+            if self.scene.in_collision_batch(timed.q).any():  # re-check the timed samples
+                return False
+            parts.append(timed)
+            q = target
+            return True
+
+        def gripper(action: str) -> None:
+            t = sum(p.duration for p in parts)
+            for arm, opt in options.items():
+                width = opt.grasp.width if action == "close" else opt.grasp.opening
+                events.append(GripperEvent(t, arm, action, opt.object_id, width))
+            parts.append(hold(q, self.options.gripper_time, self.options.dt))
+
+        if not leg(0, direct=False):
+            return None
+        self._scene_state(current, openings={**transit, **openings})
+        if not leg(1, direct=True):
+            return None
+        gripper("close")
+        self._scene_state(after_pick, held=options)
+        if not leg(0, direct=True) or not leg(2, direct=False) or not leg(3, direct=True):
+            return None
+        gripper("open")
+        self._scene_state(placed, openings={**transit, **openings})
+        if not leg(2, direct=True):
+            return None
+        return concatenate(parts), events
+
+    def _sequential(
+        self, options: dict[str, ArmOption], current: Mapping[int, Pose2], q_start: np.ndarray
+    ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
+        """One arm acts while the other waits at retract, then the other (Alg. 2 l. 17-20)."""
+        order = self._sequential_order(options, current)
+        if order is None:
+            return None
+        parts, events = [], []
+        q = q_start
+        state = dict(current)
+        for arm in order:
+            single = {arm: options[arm]}
+            other = 6 if arm == "left" else 0
+            q_ready = q.copy()
+            q_ready[other : other + 6] = self.cell.retract
+            self._scene_state(state)
+            path = self._path(q, q_ready)
+            if path is None:
+                return None
+            parts.append(self._time(path))
+            plan = self._phases(single, state, q_ready, untangle=False, idle="retract")
+            if plan is None:
+                return None
+            traj, evs = plan
+            offset = sum(p.duration for p in parts)
+            events += [
+                GripperEvent(e.t + offset, e.arm, e.action, e.object_id, e.opening) for e in evs
+            ]
+            parts.append(traj)
+            q = traj.q[-1]
+            state[options[arm].object_id] = options[arm].to_pose
+        return concatenate(parts), events

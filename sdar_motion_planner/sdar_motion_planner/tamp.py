@@ -1,0 +1,152 @@
+"""Full task and motion planning without ROS: SDAR-T and SDAR-M in a loop (``sdar plan``)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from sdar_task_planner.arrangement import Instance, Pose2
+from sdar_task_planner.bounds import compute_bounds
+from sdar_task_planner.dependency_graph import build_dependency_graph
+from sdar_task_planner.plan_format import Move, PlanStep, plan_document
+from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
+
+from .cell import Cell
+from .sdar_m import Mode, MotionOptions, MotionPlanner, StepResult, StepStatus
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass
+class TampResult:
+    """A whole plan: steps with trajectories, metrics, and the document to write."""
+
+    success: bool
+    status: str
+    message: str
+    steps: list[PlanStep] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    step_times_s: list[float] = field(default_factory=list)
+    final: dict[int, Pose2] = field(default_factory=dict)
+
+    def document(self, instance: Instance, cell: Cell) -> dict[str, Any]:
+        """The ``sdar-plan/1`` document."""
+        return plan_document(
+            instance_name=instance.name,
+            success=self.success,
+            status=self.status,
+            message=self.message,
+            cell=cell.summary(),
+            joint_names=cell.joint_names(),
+            metrics=self.metrics,
+            steps=self.steps,
+        )
+
+
+def _step_record(index: int, result: StepResult) -> PlanStep:
+    moves = [
+        Move(arm, o.object_id, o.from_pose, o.to_pose, o.to_buffer, o.grasp.describe(o.from_pose))
+        for arm, o in sorted(result.options.items())
+    ]
+    traj = result.trajectory
+    assert traj is not None and result.mode is not None and result.sub_task is not None
+    extra = {
+        "trajectory": {
+            "t": np.round(traj.t, 6).tolist(),
+            "q": np.round(traj.q, 7).tolist(),
+            "qd": np.round(traj.qd, 7).tolist(),
+            "qdd": np.round(traj.qdd, 6).tolist(),
+        },
+        "gripper_events": [
+            {
+                "t": round(e.t, 6),
+                "arm": e.arm,
+                "action": e.action,
+                "object": e.object_id,
+                "opening": round(e.opening, 6),
+            }
+            for e in result.gripper_events
+        ],
+        "ik_time_s": round(result.ik_time_s, 6),
+        "motion_time_s": round(result.motion_time_s, 6),
+        "candidate": result.candidate_index,
+    }
+    return PlanStep(
+        index=index,
+        mode=result.mode.value,
+        moves=moves,
+        plan_time_s=result.plan_time_s,
+        kind=result.sub_task.kind.name.lower(),
+        extra=extra,
+    )
+
+
+def plan_instance(
+    instance: Instance,
+    cell: Cell,
+    *,
+    task_options: TaskPlannerOptions | None = None,
+    motion_options: MotionOptions | None = None,
+    seed: int = 0,
+    progress: Callable[[PlanStep], None] | None = None,
+    max_steps: int | None = None,
+) -> TampResult:
+    """Plan an instance end to end; the arms start at home."""
+    task_options = task_options or TaskPlannerOptions(margin=cell.tabletop.clearance)
+    planner = MotionPlanner(cell, instance.objects, motion_options, np.random.default_rng(seed))
+    objects, goal = instance.objects, instance.goal
+    current = dict(instance.start)
+    bounds = compute_bounds(
+        build_dependency_graph(objects, current, goal, margin=task_options.margin)
+    )
+    q = cell.home_q
+    steps: list[PlanStep] = []
+    times: list[float] = []
+    ik = motion = 0.0
+    t_all = time.perf_counter()
+    max_steps = max_steps if max_steps is not None else 3 * len(objects) + 10
+
+    def finish(success: bool, status: str, message: str) -> TampResult:
+        modes = {m.value: sum(s.mode == m.value for s in steps) for m in Mode}
+        metrics = {
+            "actions": sum(len(s.moves) for s in steps),
+            "action_lower_bound": bounds.action_lower_bound,
+            "single_arm_actions": bounds.single_arm_actions,
+            "single_arm_actions_exact": bounds.mfvs_exact,
+            "buffer_actions": sum(m.to_buffer for s in steps for m in s.moves),
+            "steps": len(steps),
+            "step_lower_bound": bounds.step_lower_bound,
+            "makespan_s": round(sum(s.extra["trajectory"]["t"][-1] for s in steps), 4),
+            "plan_time_s": round(time.perf_counter() - t_all, 4),
+            "ik_time_s": round(ik, 4),
+            "motion_time_s": round(motion, 4),
+            "step_plan_times_s": [round(t, 4) for t in times],
+            "modes": modes,
+        }
+        return TampResult(success, status, message, steps, metrics, times, current)
+
+    for index in range(max_steps):
+        task_plan = plan_next_step(objects, current, goal, ArmState(), ArmState(), task_options)
+        if task_plan.done:
+            return finish(True, "SUCCEEDED", "")
+        result = planner.plan_step(task_plan, current, goal, q)
+        ik += result.ik_time_s
+        motion += result.motion_time_s
+        if result.status is not StepStatus.SUCCESS:
+            ids = sorted({i for c in task_plan.candidates for i in c.object_ids})
+            return finish(
+                False, result.status.name, f"step {index} (objects {ids}): {result.message}"
+            )
+        times.append(result.plan_time_s)
+        for opt in result.options.values():
+            current[opt.object_id] = opt.to_pose
+        q = result.final_q
+        record = _step_record(index, result)
+        steps.append(record)
+        if progress is not None:
+            progress(record)
+    return finish(False, "STEP_LIMIT", f"no solution within {max_steps} steps")

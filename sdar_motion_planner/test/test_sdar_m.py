@@ -1,0 +1,150 @@
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sdar_motion_planner.grasps import fingers_clear, sample_grasps
+from sdar_motion_planner.sdar_m import MotionPlanner, StepStatus
+from sdar_motion_planner.tamp import plan_instance
+from sdar_motion_planner.timing import time_polyline
+from sdar_motion_planner.validate import PlanViolation, validate_plan
+from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
+from sdar_task_planner.generators import generate
+from sdar_task_planner.instance_io import load_instance
+from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def example_plan(cell):
+    inst = load_instance(REPO / "config" / "instances" / "running_example.yaml", cell.tabletop)
+    result = plan_instance(inst, cell, seed=0)
+    return inst, json.loads(json.dumps(result.document(inst, cell))), result
+
+
+def test_grasps_top_down_first_then_tilted(cell):
+    box = ObjectSpec(0, Shape.BOX, (0.04, 0.03, 0.05))
+    grasps = sample_grasps(cell, box, approach_angles=(0.0, 0.3))
+    assert [g.approach_angle for g in grasps[:4]] == [0.0] * 4
+    assert {round(g.width, 3) for g in grasps} == {0.04, 0.03}
+    assert grasps[-1].approach_angle == 0.3
+    too_wide = ObjectSpec(1, Shape.BOX, (0.08, 0.03, 0.05))
+    assert {round(g.width, 3) for g in sample_grasps(cell, too_wide)} == {0.03}
+    cyl = ObjectSpec(2, Shape.CYLINDER, (0.04, 0.04, 0.06))
+    assert len(sample_grasps(cell, cyl, approach_angles=(0.0,), cylinder_yaws=8)) == 8
+
+
+def test_finger_clearance_against_a_neighbour(cell):
+    a = ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.05))
+    b = ObjectSpec(1, Shape.BOX, (0.04, 0.04, 0.05))
+    grasp = sample_grasps(cell, a, approach_angles=(0.0,))[0]  # closes along object x
+    objects = {0: a, 1: b}
+    # A neighbour 5 cm away along the closing axis leaves no room for a finger pad.
+    assert not fingers_clear(
+        cell, grasp, a, Pose2(0, 0, 0), objects=objects, neighbours={1: Pose2(0.05, 0.0, 0.0)}
+    )
+    # Along the other axis it does not matter.
+    assert fingers_clear(
+        cell, grasp, a, Pose2(0, 0, 0), objects=objects, neighbours={1: Pose2(0.0, 0.05, 0.0)}
+    )
+
+
+def test_ruckig_timing_respects_limits_and_ends_at_rest(cell):
+    w = np.stack([cell.home_q, cell.retract_q, cell.home_q + 0.3])
+    lim = cell.limits
+    traj = time_polyline(
+        w,
+        max_velocity=np.tile(lim.velocity, 2),
+        max_acceleration=np.tile(lim.acceleration, 2),
+        max_jerk=np.tile(lim.jerk, 2),
+        dt=0.01,
+    )
+    assert np.all(np.diff(traj.t) > 0)
+    assert np.all(np.abs(traj.qd) <= np.tile(lim.velocity, 2) + 1e-9)
+    assert np.all(np.abs(traj.qdd) <= np.tile(lim.acceleration, 2) + 1e-9)
+    np.testing.assert_allclose(traj.q[-1], w[-1], atol=1e-9)
+    np.testing.assert_allclose(traj.qd[-1], 0.0, atol=1e-9)
+    # Phase synchronisation keeps every sample on the straight segment between waypoints.
+    first = traj.q[traj.t <= traj.t[len(traj.t) // 4]]
+    moving = np.abs(w[1] - w[0]) > 1e-6
+    s = (first - w[0])[:, moving] / (w[1] - w[0])[moving]
+    assert np.allclose(s, s[:, :1], atol=1e-6)
+
+
+def test_running_example_plans_and_validates(example_plan):
+    inst, doc, result = example_plan
+    assert result.success, result.message
+    assert doc["metrics"]["steps"] == doc["metrics"]["step_lower_bound"] == 5
+    assert doc["metrics"]["buffer_actions"] == 1
+    assert all(s["mode"] in ("synchronous", "untangled", "sequential") for s in doc["steps"])
+    validate_plan(inst, doc, _cell_of(doc))
+    for oid, pose in result.final.items():
+        assert pose.close_to(inst.goal[oid], position_tol=1e-9, angle_tol=1e-9)
+
+
+def _cell_of(doc):
+    from sdar_motion_planner.cell import load_cell
+
+    return load_cell(REPO / "config" / "cell.yaml")
+
+
+@pytest.mark.parametrize("tamper", ["target", "collision", "speed", "missing_open", "jump"])
+def test_validator_rejects_tampered_plans(example_plan, cell, tamper):
+    inst, doc, _ = example_plan
+    bad = copy.deepcopy(doc)
+    step = bad["steps"][1]
+    traj = step["trajectory"]
+    if tamper == "target":
+        step["moves"][0]["to"][0] += 0.01
+        expected = "not at the move's target"
+    elif tamper == "collision":
+        # Drive the left arm's shoulder lift towards the table for the whole step.
+        for q in traj["q"]:
+            q[1] = 0.0
+            q[2] = 0.0
+        traj["qd"] = [[0.0] * 12 for _ in traj["q"]]
+        traj["qdd"] = [[0.0] * 12 for _ in traj["q"]]
+        expected = "collision|not start where|not on object"
+    elif tamper == "speed":
+        traj["qd"][len(traj["qd"]) // 2][3] = 10.0
+        expected = "velocity"
+    elif tamper == "missing_open":
+        step["gripper_events"] = [e for e in step["gripper_events"] if e["action"] != "open"]
+        expected = "still held"
+    else:
+        traj["q"][len(traj["q"]) // 2][0] += 0.5
+        expected = "jump"
+    with pytest.raises(PlanViolation, match=expected):
+        validate_plan(inst, bad, cell)
+
+
+def test_start_in_collision_and_bad_joint_state_are_typed_failures(cell):
+    inst = generate("S", 6, 0, cell.tabletop)
+    planner = MotionPlanner(cell, inst.objects)
+    plan = plan_next_step(
+        inst.objects,
+        inst.start,
+        inst.goal,
+        ArmState(),
+        ArmState(),
+        TaskPlannerOptions(margin=cell.tabletop.clearance),
+    )
+    q = cell.home_q.copy()
+    q[1] = q[2] = 0.0  # upper arm and forearm flat on the table
+    res = planner.plan_step(plan, inst.start, inst.goal, q)
+    assert res.status is StepStatus.START_IN_COLLISION and "collision" in res.message
+    res = planner.plan_step(plan, inst.start, inst.goal, np.full(12, np.nan))
+    assert res.status is StepStatus.INVALID_REQUEST
+
+
+def test_unreachable_goal_names_the_object(cell):
+    box = ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.05))
+    planner = MotionPlanner(cell, {0: box})
+    # 1.4 m from both bases: beyond any grasp the UR5e can reach, even tilted.
+    start, goal = {0: Pose2(0.0, 0.0, 0.0)}, {0: Pose2(0.0, 1.3, 0.0)}
+    plan = plan_next_step({0: box}, start, goal, ArmState(), ArmState())
+    res = planner.plan_step(plan, start, goal, cell.home_q)
+    assert res.status is StepStatus.NO_FEASIBLE_GRASP
+    assert "object 0 unreachable" in res.message
