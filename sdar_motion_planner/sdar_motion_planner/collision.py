@@ -224,33 +224,57 @@ class CollisionScene:
     def _held(self, oid: int) -> bool:
         return any(a.object_id == oid for a in self.attachments.values())
 
-    def _refresh_active_pairs(self) -> None:
-        present = self.on_table | {a.object_id for a in self.attachments.values()}
-        holder = {a.object_id: a.arm for a in self.attachments.values()}
-        gid_to_obj = {gid: oid for oid, gid in self.object_gid.items()}
+    def _pair_tables(self) -> None:
+        """Per-pair facts the activity rule needs, as arrays (built once)."""
+        obj_index = {gid: k for k, gid in enumerate(self.object_gid.values())}
+        self._object_order = list(self.object_gid)
+        n = len(self.pair_index)
+        self._pair_obj = np.full((n, 2), -1, dtype=int)
+        self._pair_other_group = np.zeros(n, dtype=int)  # 0 table, 1 grasping parts, 2 other
+        self._pair_other_arm = np.full(n, -1, dtype=int)
         for (a, b), k in self.pair_index.items():
-            if self._pair_active(a, b, gid_to_obj, present, holder):
-                self.geom_data.activateCollisionPair(k)
-            else:
-                self.geom_data.deactivateCollisionPair(k)
+            self._pair_obj[k] = [obj_index.get(a, -1), obj_index.get(b, -1)]
+            other = b if a in obj_index else a
+            group, arm, _ = self._groups[other]
+            self._pair_other_group[k] = {"table": 0, "finger": 1, "gripper": 1}.get(group, 2)
+            self._pair_other_arm[k] = self.cell.arms.index(arm) if arm in self.cell.arms else -1
+        self._active = np.ones(n, dtype=bool)
 
-    def _pair_active(self, a, b, gid_to_obj, present, holder) -> bool:
-        ga, arm_a, _ = self._groups[a]
-        gb, arm_b, _ = self._groups[b]
-        objs = [gid_to_obj[g] for g in (a, b) if g in gid_to_obj]
-        if any(o not in present for o in objs):
-            return False
-        if ga == "object" and gb == "object":
-            return any(o in holder for o in objs)  # two objects on the table never move
-        if "object" in (ga, gb):
-            (oid,) = objs
-            other_group, other_arm = (gb, arm_b) if ga == "object" else (ga, arm_a)
-            if other_group == "table":
-                return oid in holder
-            if oid in holder and holder[oid] == other_arm and other_group in ("finger", "gripper"):
-                return False  # the grasp itself
-            return True
-        return True
+    def _refresh_active_pairs(self) -> None:
+        """Switch pairs on and off for the current scene state (vectorised rule).
+
+        Pairs with a missing object are off; two objects only when one is held; an
+        object and the table only when it is held; a held object and its own gripper
+        never (the grasp itself); everything else on.
+        """
+        if not hasattr(self, "_pair_obj"):
+            self._pair_tables()
+        index = {oid: k for k, oid in enumerate(self._object_order)}
+        m = len(self._object_order)
+        present = np.zeros(m + 1, dtype=bool)
+        holder = np.full(m + 1, -1, dtype=int)
+        present[-1] = True  # index -1: "no object in this slot"
+        for oid in self.on_table:
+            present[index[oid]] = True
+        for att in self.attachments.values():
+            present[index[att.object_id]] = True
+            holder[index[att.object_id]] = self.cell.arms.index(att.arm)
+        a, b = self._pair_obj[:, 0], self._pair_obj[:, 1]
+        is_a, is_b = a >= 0, b >= 0
+        active = present[a] & present[b]
+        both = is_a & is_b
+        active &= ~both | (holder[a] >= 0) | (holder[b] >= 0)
+        single = is_a ^ is_b
+        h = holder[np.where(is_a, a, b)]
+        group = self._pair_other_group
+        active &= ~(single & (group == 0)) | (h >= 0)
+        active &= ~(single & (group == 1) & (h >= 0) & (h == self._pair_other_arm))
+        for k in np.nonzero(active != self._active)[0]:
+            if active[k]:
+                self.geom_data.activateCollisionPair(int(k))
+            else:
+                self.geom_data.deactivateCollisionPair(int(k))
+        self._active = active
 
     # -- queries ------------------------------------------------------------------------------
     def full_q(self, q12: npt.ArrayLike) -> npt.NDArray[np.float64]:

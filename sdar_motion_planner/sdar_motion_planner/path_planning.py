@@ -18,6 +18,11 @@ from ompl import util as ou
 from .collision import CollisionScene
 
 _log = logging.getLogger(__name__)
+
+# Joint step [rad] at which timed trajectories are replayed between their samples, by the
+# planner's final check and by `sdar validate` alike: the planner checks (with its margin)
+# every state the checker will check.
+TRAJECTORY_CHECK_RESOLUTION = 0.02
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 # OMPL's sampler seed is process-wide: fixing it makes one `sdar plan` run reproducible.
 ou.RNG.setSeed(1)
@@ -29,13 +34,30 @@ class PathOptions:
 
     Attributes:
         resolution: largest joint step [rad] between checked states on a segment.
+        search_resolution: coarser step [rad] OMPL uses while searching; its path is then
+            re-checked at ``resolution`` (and searched again at that step if it fails).
         timeout: OMPL time budget per query [s].
         simplify: shortcut and reduce vertices of OMPL paths.
     """
 
     resolution: float = 0.02
+    search_resolution: float = 0.03
     timeout: float = 1.0
     simplify: bool = True
+
+
+def densify(
+    samples: npt.ArrayLike, resolution: float = TRAJECTORY_CHECK_RESOLUTION
+) -> npt.NDArray[np.float64]:
+    """Trajectory samples (N, n) plus straight-line states at most ``resolution`` apart."""
+    q = np.asarray(samples, dtype=float)
+    if len(q) < 2:
+        return q
+    out = [q[:1]]
+    for k in range(len(q) - 1):
+        steps = max(1, int(np.ceil(np.max(np.abs(q[k + 1] - q[k])) / resolution)))
+        out.append(q[k] + np.linspace(0.0, 1.0, steps + 1)[1:, None] * (q[k + 1] - q[k]))
+    return np.concatenate(out)
 
 
 def segment_free(
@@ -73,6 +95,27 @@ def plan_path(
         return None
     if segment_free(scene, start, goal, options.resolution):
         return np.stack([start, goal])
+    for step in dict.fromkeys(
+        (max(options.search_resolution, options.resolution), options.resolution)
+    ):
+        path = _ompl_path(scene, start, goal, lower, upper, options, step)
+        if path is None:
+            return None  # the search itself failed within its time budget
+        if polyline_free(scene, path, options.resolution):
+            return path
+        _log.debug("OMPL path at %.3f rad failed the dense re-check", step)
+    return None
+
+
+def _ompl_path(
+    scene: CollisionScene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    lower,
+    upper,
+    options: PathOptions,
+    step: float,
+) -> np.ndarray | None:
     n = len(start)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
@@ -91,7 +134,7 @@ def plan_path(
 
     setup.setStateValidityChecker(valid)
     si = setup.getSpaceInformation()
-    si.setStateValidityCheckingResolution(options.resolution / space.getMaximumExtent())
+    si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
     s, g = space.allocState(), space.allocState()
     for i in range(n):
         s[i], g[i] = float(start[i]), float(goal[i])
@@ -108,7 +151,4 @@ def plan_path(
     states = path.getStates()
     out = np.array([[st[i] for i in range(n)] for st in states])
     out[0], out[-1] = start, goal
-    if not polyline_free(scene, out, options.resolution):  # defensive: re-check densely
-        _log.debug("OMPL path failed the dense re-check")
-        return None
     return out

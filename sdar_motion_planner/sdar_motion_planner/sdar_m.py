@@ -29,7 +29,7 @@ from .arm_ik import arm_ik
 from .cell import Cell
 from .collision import CollisionScene
 from .grasps import Grasp, fingers_clear, sample_grasps
-from .path_planning import PathOptions, plan_path, segment_free
+from .path_planning import PathOptions, densify, plan_path, segment_free
 from .timing import TimedTrajectory, concatenate, hold, time_polyline
 
 _log = logging.getLogger(__name__)
@@ -548,6 +548,13 @@ class MotionPlanner:
                 )
         return None
 
+    def _timed_checked(self, path: np.ndarray) -> TimedTrajectory | None:
+        """Ruckig timing of a path, None unless every replayed state is collision-free."""
+        timed = self._time(path)
+        if self.scene.in_collision_batch(densify(timed.q)).any():
+            return None
+        return timed
+
     def _time(self, waypoints: np.ndarray) -> TimedTrajectory:
         lim = self.cell.limits
         return time_polyline(
@@ -592,9 +599,10 @@ class MotionPlanner:
         if untangle:
             safe = self.cell.retract_q
             path = self._path(q, safe)
-            if path is None:
+            timed = None if path is None else self._timed_checked(path)
+            if timed is None:
                 return None
-            parts.append(self._time(path))
+            parts.append(timed)
             q = safe
         lifted = {o.object_id for o in options.values()}
         after_pick = {i: p for i, p in current.items() if i not in lifted}
@@ -607,8 +615,8 @@ class MotionPlanner:
             path = self._path(q, target, direct_only=direct)
             if path is None:
                 return False
-            timed = self._time(path)
-            if self.scene.in_collision_batch(timed.q).any():  # re-check the timed samples
+            timed = self._timed_checked(path)
+            if timed is None:
                 return False
             parts.append(timed)
             q = target
@@ -653,9 +661,10 @@ class MotionPlanner:
             q_ready[other : other + 6] = self.cell.retract
             self._scene_state(state)
             path = self._path(q, q_ready)
-            if path is None:
+            timed = None if path is None else self._timed_checked(path)
+            if timed is None:
                 return None
-            parts.append(self._time(path))
+            parts.append(timed)
             plan = self._phases(single, state, q_ready, untangle=False, idle="retract")
             if plan is None:
                 return None

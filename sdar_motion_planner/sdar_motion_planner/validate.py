@@ -20,6 +20,7 @@ from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
 
 from .cell import Cell
 from .collision import CollisionScene, object_transform
+from .path_planning import TRAJECTORY_CHECK_RESOLUTION, densify
 
 ARMS = ("left", "right")
 
@@ -35,7 +36,7 @@ class ValidationOptions:
         continuity_tol: largest joint jump [rad] between steps.
     """
 
-    resolution: float = 0.02
+    resolution: float = TRAJECTORY_CHECK_RESOLUTION
     position_tol: float = 0.002
     angle_tol: float = math.radians(1.0)
     limit_tol: float = 1e-3
@@ -220,11 +221,7 @@ def _check_segment(
 ) -> None:
     if len(q) == 0:
         return
-    states = [q[:1]]
-    for k in range(len(q) - 1):
-        n = max(1, int(np.ceil(np.max(np.abs(q[k + 1] - q[k])) / resolution)))
-        states.append(q[k] + np.linspace(0, 1, n + 1)[1:, None] * (q[k + 1] - q[k]))
-    dense = np.concatenate(states)
+    dense = densify(q, resolution)
     hits = scene.in_collision_batch(dense)
     if hits.any():
         bad = dense[int(np.argmax(hits))]
