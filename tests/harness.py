@@ -89,3 +89,33 @@ def call_service(node, srv_type, name: str, request, *, timeout: float = SERVICE
         executor.remove_node(node)
     assert future.done(), f"{name} did not answer within {timeout} s"
     return future.result()
+
+
+def spin_until(node, future, timeout: float):
+    """Spin ``node`` until ``future`` is done; assert it finished within ``timeout`` [s]."""
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+    finally:
+        executor.remove_node(node)
+    assert future.done(), f"no answer within {timeout} s"
+    return future.result()
+
+
+def run_action(node, action_type, name: str, goal, *, timeout: float, feedback=None):
+    """Send an action goal, wait for acceptance and the result; returns the result message."""
+    from rclpy.action import ActionClient
+
+    client = ActionClient(node, action_type, name)
+    try:
+        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+        handle = spin_until(
+            node, client.send_goal_async(goal, feedback_callback=feedback), SERVICE_CALL_TIMEOUT
+        )
+        assert handle.accepted, f"{name} rejected the goal"
+        return spin_until(node, handle.get_result_async(), timeout).result
+    finally:
+        client.destroy()

@@ -10,3 +10,6 @@ string arm
 uint8 action
 # Object grasped or released.
 int32 object_id
+# Finger opening after the command [m]: the pre-grasp width for OPEN before a pick,
+# the object's width for CLOSE.
+float64 opening

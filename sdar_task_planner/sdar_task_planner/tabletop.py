@@ -115,3 +115,28 @@ def load_cell_yaml(path: str | Path) -> dict[str, Any]:
 def load_limits(path: str | Path) -> TabletopLimits:
     """Load the tabletop limits from a cell description file."""
     return limits_from_cell(load_cell_yaml(path))
+
+
+def cell_summary(cell: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``cell`` block of a ``sdar-plan/1`` file from a parsed cell description."""
+    bases = get_key(cell, "arms.bases")
+    return {
+        "bases": {
+            arm: {"xyz": list(bases[arm]["xyz"]), "rpy": list(bases[arm]["rpy"])}
+            for arm in get_key(cell, "arms.names")
+        },
+        "tcp_offset": list(get_key(cell, "gripper.tcp_offset")),
+        "workspace": {
+            "x": list(get_key(cell, "workspace.x")),
+            "y": list(get_key(cell, "workspace.y")),
+        },
+    }
+
+
+def joint_names(cell: Mapping[str, Any]) -> list[str]:
+    """The 12 arm joint names, left then right, from a parsed cell description."""
+    return [
+        f"{arm}_{suffix}"
+        for arm in get_key(cell, "arms.names")
+        for suffix in get_key(cell, "arms.joint_suffixes")
+    ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
@@ -20,8 +21,9 @@ from .conversions import (
     task_plan_to_msg,
 )
 from .feasibility import InfeasibleError, check_arrangement, check_objects
+from .rearrange_action import RearrangeAction
 from .sdar_t import TaskPlannerOptions, plan_next_step
-from .tabletop import TabletopLimits, load_limits
+from .tabletop import TabletopLimits, load_cell_yaml, load_limits
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,6 +35,10 @@ class TaskPlannerNodeParams:
     position_tolerance: float
     angle_tolerance: float
     mfvs_exact_limit: int
+    output_dir: str
+    service_timeout: float
+    observe_timeout: float
+    max_steps: int
 
 
 def declare_params(node: Node) -> TaskPlannerNodeParams:
@@ -72,11 +78,34 @@ def declare_params(node: Node) -> TaskPlannerNodeParams:
                 "mfvs_exact_limit", 20, "Largest component [objects] solved exactly for the MFVS."
             )
         ),
+        output_dir=str(
+            declare(
+                "output_dir",
+                "sdar_plans",
+                "Where Rearrange writes plan files when the goal names none.",
+                type=ParameterType.PARAMETER_STRING,
+            )
+        ),
+        service_timeout=float(
+            declare(
+                "service_timeout",
+                30.0,
+                "How long Rearrange waits for /sdar/plan_motion per step [s].",
+            )
+        ),
+        observe_timeout=float(
+            declare(
+                "observe_timeout",
+                10.0,
+                "How long Rearrange waits for /sdar/objects when the goal has no start [s].",
+            )
+        ),
+        max_steps=int(declare("max_steps", 200, "Step limit of one Rearrange goal.")),
     )
 
 
 class TaskPlannerNode(Node):
-    """Serves SDAR-T; the Rearrange action lives here too once motion planning is wired."""
+    """Serves SDAR-T (/sdar/plan_task) and the Rearrange action (/sdar/rearrange)."""
 
     def __init__(self) -> None:
         super().__init__("task_planner")
@@ -94,7 +123,19 @@ class TaskPlannerNode(Node):
         self.create_service(
             PlanTask, "/sdar/plan_task", self._plan_task, callback_group=self._group
         )
-        self.get_logger().info(f"SDAR-T ready on /sdar/plan_task (cell {cell_file})")
+        self.rearrange = RearrangeAction(
+            self,
+            limits=self.limits,
+            options=self.options,
+            cell=load_cell_yaml(cell_file),
+            output_dir=Path(self.params.output_dir),
+            service_timeout=self.params.service_timeout,
+            observe_timeout=self.params.observe_timeout,
+            max_steps=self.params.max_steps,
+        )
+        self.get_logger().info(
+            f"SDAR-T ready on /sdar/plan_task and /sdar/rearrange (cell {cell_file})"
+        )
 
     def _plan_task(
         self, request: PlanTask.Request, response: PlanTask.Response

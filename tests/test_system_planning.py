@@ -1,0 +1,161 @@
+"""System test: task planner and motion planner processes, PlanMotion and plan-only Rearrange."""
+
+import json
+from pathlib import Path
+
+import pytest
+from harness import NODE_START_TIMEOUT, call_service, run_action
+from helpers import REPO, arrangements, running_example
+from sensor_msgs.msg import JointState
+
+from sdar_interfaces.action import Rearrange
+from sdar_interfaces.msg import ArmState, DualArmMotion
+from sdar_interfaces.srv import PlanMotion, PlanTask
+
+pytestmark = pytest.mark.system
+
+REARRANGE_TIMEOUT = 120.0
+
+
+def _home_joint_state(names=None):
+    from sdar_motion_planner.cell import load_cell
+
+    cell = load_cell(REPO / "config" / "cell.yaml")
+    return JointState(name=names or cell.joint_names(), position=cell.home_q.tolist())
+
+
+def _arm_states():
+    return (
+        ArmState(arm="left", object_id=ArmState.NO_OBJECT),
+        ArmState(arm="right", object_id=ArmState.NO_OBJECT),
+    )
+
+
+def test_plan_motion_between_two_processes(launch, client_node):
+    launch("sdar_task_planner", "task_planner_node")
+    launch("sdar_motion_planner", "motion_planner_node")
+    start, goal = arrangements(running_example())
+    task = PlanTask.Request(current=start, goal=goal)
+    task.left_state, task.right_state = _arm_states()
+    plan = call_service(client_node, PlanTask, "/sdar/plan_task", task).plan
+
+    req = PlanMotion.Request(
+        task_plan=plan,
+        current=start,
+        goal=goal,
+        joint_state=_home_joint_state(),
+        allow_fallbacks=True,
+    )
+    req.left_state, req.right_state = _arm_states()
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", req, timeout=60.0)
+    assert resp.status == PlanMotion.Response.SUCCESS, resp.message
+    motion = resp.motion
+    assert len(motion.trajectory.joint_names) == 12
+    assert len(motion.trajectory.points) > 10
+    assert motion.mode in (
+        DualArmMotion.SYNCHRONOUS,
+        DualArmMotion.UNTANGLED,
+        DualArmMotion.SEQUENTIAL,
+    )
+    moved = {motion.left.object_id, motion.right.object_id} - {-1}
+    assert moved == {7, 8}  # SDAR-T's first candidate: the two independent objects
+    closes = [e for e in motion.gripper_events if e.action == e.CLOSE]
+    assert {e.object_id for e in closes} == moved
+    after = {o.id: o.pose for o in resp.arrangement_after.objects}
+    goals = {o.id: o.pose for o in goal.objects}
+    for oid in moved:
+        assert abs(after[oid].x - goals[oid].x) < 1e-9 and abs(after[oid].y - goals[oid].y) < 1e-9
+
+    # Wrong joint names: a clear error, and the node keeps serving.
+    bad = PlanMotion.Request(
+        task_plan=plan,
+        current=start,
+        goal=goal,
+        joint_state=_home_joint_state([f"j{i}" for i in range(12)]),
+    )
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", bad)
+    assert resp.status == PlanMotion.Response.INVALID_REQUEST
+    assert "lacks joint" in resp.message and "left_shoulder_pan_joint" in resp.message
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", req, timeout=60.0)
+    assert resp.status == PlanMotion.Response.SUCCESS
+
+
+def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
+    from sdar_motion_planner.cell import load_cell
+    from sdar_motion_planner.validate import validate_plan
+
+    launch("sdar_task_planner", "task_planner_node", output_dir=str(tmp_path))
+    launch("sdar_motion_planner", "motion_planner_node")
+    instance = running_example()
+    start, goal = arrangements(instance)
+    plan_file = tmp_path / "example.json"
+    feedback = []
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(
+            goal=goal,
+            start=start,
+            mode=Rearrange.Goal.PLAN_ONLY,
+            plan_file=str(plan_file),
+            allow_fallbacks=True,
+        ),
+        timeout=REARRANGE_TIMEOUT,
+        feedback=lambda f: feedback.append(f),
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    assert result.metrics.steps == result.metrics.step_lower_bound == 5
+    assert result.plan_file == str(plan_file)
+    assert feedback and feedback[0].feedback.objects_remaining == 9
+    final = {o.id: o.pose for o in result.final_arrangement.objects}
+    for oid, pose in instance.goal.items():
+        assert abs(final[oid].x - pose.x) < 1e-6 and abs(final[oid].y - pose.y) < 1e-6
+    doc = json.loads(Path(plan_file).read_text())
+    validate_plan(instance, doc, load_cell(REPO / "config" / "cell.yaml"))
+
+    # An infeasible goal is rejected with a message; the node keeps serving.
+    bad_goal = arrangements(instance)[1]
+    bad_goal.objects[1].pose = bad_goal.objects[0].pose
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(goal=bad_goal, start=start),
+        timeout=30.0,
+    )
+    assert result.status == Rearrange.Result.INVALID_GOAL
+    assert "objects 0 and 1 overlap" in result.message
+
+
+def test_rearrange_reports_a_dead_motion_planner(launch, client_node, tmp_path):
+    launch("sdar_task_planner", "task_planner_node", output_dir=str(tmp_path), service_timeout=10.0)
+    motion = launch("sdar_motion_planner", "motion_planner_node")
+    start, goal = arrangements(running_example())
+    # Make sure the motion planner is up, then kill it as a crash would.
+    probe = client_node.create_client(PlanMotion, "/sdar/plan_motion")
+    assert probe.wait_for_service(timeout_sec=NODE_START_TIMEOUT)
+    client_node.destroy_client(probe)
+    motion.kill()
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(goal=goal, start=start),
+        timeout=60.0,
+    )
+    assert result.status == Rearrange.Result.SERVICE_UNAVAILABLE
+    assert "/sdar/plan_motion" in result.message
+    # After a restart (once it is discoverable again) a new goal succeeds.
+    launch("sdar_motion_planner", "motion_planner_node")
+    probe = client_node.create_client(PlanMotion, "/sdar/plan_motion")
+    assert probe.wait_for_service(timeout_sec=NODE_START_TIMEOUT)
+    client_node.destroy_client(probe)
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(goal=goal, start=start, allow_fallbacks=True),
+        timeout=REARRANGE_TIMEOUT,
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
