@@ -124,6 +124,90 @@ def micro_bench(cell_file, *, repeats: int = 3) -> dict:
     }
 
 
+def _motion_case(args: tuple[str, str, int, int]) -> dict:
+    import json as _json
+
+    from .cell import load_cell
+    from .tamp import plan_instance
+    from .validate import PlanViolation, validate_plan
+
+    cell_file, category, n, seed = args
+    cell = load_cell(cell_file)
+    instance = generate(category, n, seed, cell.tabletop)
+    result = plan_instance(instance, cell, seed=seed)
+    valid, violation = False, ""
+    if result.success:
+        try:
+            validate_plan(instance, _json.loads(_json.dumps(result.document(instance, cell))), cell)
+            valid = True
+        except PlanViolation as err:
+            violation = str(err)
+    m = result.metrics
+    return {
+        "category": category,
+        "n": n,
+        "seed": seed,
+        "success": result.success,
+        "valid": valid,
+        "violation": violation,
+        "message": result.message,
+        "steps": m["steps"],
+        "step_lower_bound": m["step_lower_bound"],
+        "actions": m["actions"],
+        "modes": m["modes"],
+        "makespan_s": m["makespan_s"],
+        "plan_time_s": m["plan_time_s"],
+        "ik_time_s": m["ik_time_s"],
+        "step_plan_times_s": m["step_plan_times_s"],
+    }
+
+
+def motion_bench(cell_file, seeds: int, workers: int) -> dict:
+    """SDAR-M over every category with 6–16 objects, every plan checked by the validator."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    cases = [
+        (str(cell_file), c, n, s)
+        for c in CATEGORIES
+        for n in (6, 8, 10, 12, 14, 16)
+        for s in range(seeds)
+    ]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(_motion_case, cases))
+    steps = [t for r in rows for t in r["step_plan_times_s"]]
+    ik = sum(r["ik_time_s"] for r in rows)
+    total = sum(r["plan_time_s"] for r in rows)
+    per_category = {}
+    for c in CATEGORIES:
+        mine = [r for r in rows if r["category"] == c]
+        n_steps = sum(r["steps"] for r in mine)
+        per_category[c] = {
+            "instances": len(mine),
+            "success": sum(r["valid"] for r in mine),
+            "steps": n_steps,
+            "untangled_steps": sum(r["modes"].get("untangled", 0) for r in mine),
+            "sequential_steps": sum(r["modes"].get("sequential", 0) for r in mine),
+        }
+    return {
+        "instances": len(rows),
+        "success_and_valid": sum(r["valid"] for r in rows),
+        "failures": [
+            {k: r[k] for k in ("category", "n", "seed", "message", "violation")}
+            for r in rows
+            if not r["valid"]
+        ],
+        "step_plan_time_s": {
+            "median": statistics.median(steps),
+            "p95": float(np.percentile(steps, 95)),
+            "max": max(steps),
+        },
+        "ik_share_of_planning": ik / total if total else 0.0,
+        "ik_time_per_step_s": ik / len(steps),
+        "steps": len(steps),
+        "fallbacks_per_category": per_category,
+    }
+
+
 def _timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
@@ -135,10 +219,12 @@ def run_bench(args: argparse.Namespace) -> int:
     limits = load_limits(args.cell)
     if args.micro:
         out = micro_bench(args.cell)
+    elif args.motion:
+        out = motion_bench(args.cell, args.seeds, args.workers)
     elif args.task:
         out = task_bench(limits, args.seeds)
     else:
-        raise ValueError("choose a benchmark: --micro or --task")
+        raise ValueError("choose a benchmark: --micro, --task or --motion")
     if args.json:
         print(json.dumps(out, indent=2))
     else:

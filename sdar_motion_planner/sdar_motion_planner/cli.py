@@ -17,31 +17,12 @@ from sdar_task_planner.generators import CATEGORIES, GeneratorOptions, generate
 from sdar_task_planner.instance_io import load_instance, save_instance
 from sdar_task_planner.plan_format import plan_document, write_plan
 from sdar_task_planner.sdar_t import TaskPlannerOptions
-from sdar_task_planner.tabletop import load_cell_yaml, load_limits
+from sdar_task_planner.tabletop import cell_summary, joint_names, load_cell_yaml, load_limits
 from sdar_task_planner.task_only import plan_task_only
 
 
 class CliError(Exception):
     """A one-line reason to exit non-zero."""
-
-
-def _cell_summary(cell_file: Path) -> dict:
-    cell = load_cell_yaml(cell_file)
-    bases = cell["arms"]["bases"]
-    return {
-        "bases": {arm: {"xyz": bases[arm]["xyz"], "rpy": bases[arm]["rpy"]} for arm in bases},
-        "tcp_offset": cell["gripper"]["tcp_offset"],
-        "workspace": cell["workspace"],
-    }
-
-
-def _joint_names(cell_file: Path) -> list[str]:
-    cell = load_cell_yaml(cell_file)
-    return [
-        f"{arm}_{suffix}"
-        for arm in cell["arms"]["names"]
-        for suffix in cell["arms"]["joint_suffixes"]
-    ]
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -75,8 +56,8 @@ def task_only_document(instance, limits, cell_file: Path, seed: int) -> tuple[di
         success=result.success,
         status=result.status,
         message=result.message,
-        cell=_cell_summary(cell_file),
-        joint_names=_joint_names(cell_file),
+        cell=cell_summary(load_cell_yaml(cell_file)),
+        joint_names=joint_names(load_cell_yaml(cell_file)),
         metrics=metrics,
         steps=result.steps,
     )
@@ -213,6 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="SDAR-T symbolic benchmark (actions, steps, per-step time)",
     )
+    bench.add_argument(
+        "--motion",
+        action="store_true",
+        help="SDAR-M on R/S/D/M x 6-16 objects, every plan validated (success, step times)",
+    )
+    bench.add_argument("--workers", type=int, default=2, help="parallel processes")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.add_argument("--seeds", type=int, default=10)
     bench.set_defaults(func=_cmd_bench)
