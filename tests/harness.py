@@ -119,3 +119,22 @@ def run_action(node, action_type, name: str, goal, *, timeout: float, feedback=N
         return spin_until(node, handle.get_result_async(), timeout).result
     finally:
         client.destroy()
+
+
+def spin_while(node, condition, timeout: float) -> bool:
+    """Spin ``node`` while ``condition()`` holds, at most ``timeout`` [s]; False on timeout."""
+    import time
+
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while condition():
+            if time.monotonic() > deadline:
+                return False
+            executor.spin_once(timeout_sec=0.05)
+        return True
+    finally:
+        executor.remove_node(node)

@@ -1,13 +1,12 @@
 """make demo: the most complete real run this build can do, end to end, with artefacts.
 
-This build has SDAR-T (task planner node and core) and the cell model (IK,
-collision); SDAR-M motion planning, the MuJoCo bridge and the driver shim are
-not in it yet. So the demo: starts the real task_planner_node as its own
-process, asks it over DDS for the first step of a built-in 12-object mixed
-instance, plans every step with SDAR-T (symbolic: it assumes each step
-succeeds), checks every step's grasp poses with the cell's IK for both arms,
-and writes out/demo/: the plan JSON, a summary and top-down pictures of start
-and goal with the dependency graph drawn.
+This build has SDAR-T and SDAR-M (task planner and motion planner nodes); the
+MuJoCo bridge and the UR driver shim are not in it yet. So the demo starts
+task_planner_node and motion_planner_node as separate processes, sends one
+plan-only Rearrange goal over DDS for a built-in 12-object mixed instance,
+prints progress per step, checks the returned plan with the independent plan
+checker (sdar validate), and writes out/demo/: the plan JSON, a summary and
+top-down pictures of start and goal with the dependency graph drawn.
 """
 
 from __future__ import annotations
@@ -16,10 +15,13 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "out" / "demo"
+NODE_START_TIMEOUT = 30.0
+REARRANGE_TIMEOUT = 600.0
 
 
 def _draw(instance, limits, poses, graph_edges, title, path) -> None:
@@ -71,88 +73,117 @@ def _draw(instance, limits, poses, graph_edges, title, path) -> None:
     plt.close(fig)
 
 
-def main() -> int:
-    """Run the demo; exit 0 only when every step's grasps are reachable."""
+def _start(package: str, executable: str, env: dict, *args: str) -> subprocess.Popen:
+    exe = REPO / "install" / package / "lib" / package / executable
+    log = open(OUT / f"{executable}.log", "w")
+    return subprocess.Popen(
+        [str(exe), *args], stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
+
+
+def _wait(node, future, timeout: float):
     import rclpy
-    from sdar_motion_planner.arm_ik import arm_ik, top_down_tcp
+
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    return future.result() if future.done() else None
+
+
+def main() -> int:
+    """Run the demo; exit 0 only when the plan succeeds and passes the checker."""
+    import rclpy
+    from rclpy.action import ActionClient
     from sdar_motion_planner.cell import load_cell
-    from sdar_motion_planner.cli import task_only_document
+    from sdar_motion_planner.validate import PlanViolation, validate_plan
     from sdar_task_planner.conversions import arrangement_to_msg
     from sdar_task_planner.dependency_graph import build_dependency_graph
     from sdar_task_planner.generators import generate
-    from sdar_task_planner.plan_format import write_plan
 
-    from sdar_interfaces.msg import ArmState
-    from sdar_interfaces.srv import PlanTask
+    from sdar_interfaces.action import Rearrange
 
     OUT.mkdir(parents=True, exist_ok=True)
     cell = load_cell(REPO / "config" / "cell.yaml")
     instance = generate("M", 12, 1, cell.tabletop)
     print(f"[demo] instance {instance.name}: 12 objects, mixed chains and cycles")
-
     env = dict(
         os.environ,
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "42"),
     )
     os.environ.update(env)
-    exe = REPO / "install" / "sdar_task_planner" / "lib" / "sdar_task_planner" / "task_planner_node"
-    log = open(OUT / "task_planner_node.log", "w")
-    node_proc = subprocess.Popen(
-        [str(exe)], stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
-    )
+    plan_file = OUT / "plan.json"
+    procs = [
+        _start(
+            "sdar_task_planner", "task_planner_node", env, "--ros-args", "-p", f"output_dir:={OUT}"
+        ),
+        _start("sdar_motion_planner", "motion_planner_node", env),
+    ]
     try:
         rclpy.init()
         node = rclpy.create_node("sdar_demo")
-        client = node.create_client(PlanTask, "/sdar/plan_task")
-        if not client.wait_for_service(timeout_sec=30.0):
-            print("[demo] error: /sdar/plan_task did not come up", file=sys.stderr)
+        client = ActionClient(node, Rearrange, "/sdar/rearrange")
+        if not client.wait_for_server(timeout_sec=NODE_START_TIMEOUT):
+            print("[demo] error: /sdar/rearrange did not come up", file=sys.stderr)
             return 1
-        req = PlanTask.Request()
-        req.current = arrangement_to_msg(instance.objects, instance.start)
-        req.goal = arrangement_to_msg(instance.objects, instance.goal)
-        req.left_state = ArmState(arm="left", object_id=-1)
-        req.right_state = ArmState(arm="right", object_id=-1)
-        future = client.call_async(req)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
-        resp = future.result()
-        if resp is None:
-            print("[demo] error: no answer from /sdar/plan_task", file=sys.stderr)
-            return 1
-        print(
-            f"[demo] task_planner_node (separate process, over DDS): "
-            f"{len(resp.plan.candidates)} candidates for step 0, cycles "
-            f"{[list(c.ids) for c in resp.graph.cycles]}, chains "
-            f"{[list(c.ids) for c in resp.graph.chains]}, independent "
-            f"{list(resp.graph.independent)}"
+        goal = Rearrange.Goal(
+            goal=arrangement_to_msg(instance.objects, instance.goal),
+            start=arrangement_to_msg(instance.objects, instance.start),
+            mode=Rearrange.Goal.PLAN_ONLY,
+            plan_file=str(plan_file),
+            allow_fallbacks=True,
         )
+
+        def on_feedback(msg) -> None:
+            f = msg.feedback
+            print(
+                f"[demo] step {f.step_index}: planning, {f.objects_remaining} object(s) "
+                f"left ({f.message})",
+                flush=True,
+            )
+
+        t0 = time.monotonic()
+        handle = _wait(
+            node, client.send_goal_async(goal, feedback_callback=on_feedback), NODE_START_TIMEOUT
+        )
+        if handle is None or not handle.accepted:
+            print("[demo] error: Rearrange goal not accepted", file=sys.stderr)
+            return 1
+        wrapped = _wait(node, handle.get_result_async(), REARRANGE_TIMEOUT)
+        wall = time.monotonic() - t0
+        client.destroy()
         node.destroy_node()
         rclpy.shutdown()
     finally:
-        node_proc.terminate()
-        node_proc.wait(10)
-        log.close()
-
-    doc, ok = task_only_document(instance, cell.tabletop, REPO / "config" / "cell.yaml", 0)
-    # Every pick and place pose must be reachable top-down by the arm assigned to it.
-    unreachable = []
-    for step in doc["steps"]:
-        for mv in step["moves"]:
-            spec = instance.objects[mv["object"]]
-            z = max(spec.height - cell.grasp_depth, 0.5 * spec.height)
-            for pose in (mv["from"], mv["to"]):
-                _, usable = arm_ik(
-                    cell, mv["arm"], top_down_tcp([pose[0]], [pose[1]], [z], [pose[2]])
-                )
-                if not usable.any():
-                    unreachable.append((step["index"], mv["arm"], mv["object"]))
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    if wrapped is None:
+        print("[demo] error: no Rearrange result in time", file=sys.stderr)
+        return 1
+    result = wrapped.result
+    if result.status != Rearrange.Result.SUCCEEDED:
+        print(f"[demo] Rearrange failed: {result.message}", file=sys.stderr)
+        return 1
+    doc = json.loads(plan_file.read_text())
+    try:
+        validate_plan(instance, doc, cell)
+        verdict = "passes sdar validate (collision-free, within limits, every object at its goal)"
+        valid = True
+    except PlanViolation as err:
+        verdict, valid = f"FAILS sdar validate: {err}", False
     for step in doc["steps"]:
         moves = ", ".join(
             f"{m['arm']} arm moves {m['object']}{' to a buffer' if m['buffer'] else ''}"
             for m in step["moves"]
         )
-        print(f"[demo] step {step['index']} ({step['kind']}): {moves}")
-    write_plan(doc, OUT / "plan.json")
+        print(
+            f"[demo] step {step['index']} ({step['kind']}, {step['mode']}): {moves}; "
+            f"planned in {step['plan_time_s']:.2f} s, motion "
+            f"{step['trajectory']['t'][-1]:.1f} s"
+        )
     graph = build_dependency_graph(
         instance.objects, instance.start, instance.goal, margin=cell.tabletop.clearance
     )
@@ -165,27 +196,33 @@ def main() -> int:
         OUT / "start.png",
     )
     _draw(instance, cell.tabletop, instance.goal, [], "goal", OUT / "goal.png")
-    m = doc["metrics"]
+    m = result.metrics
+    times = doc["metrics"]["step_plan_times_s"]
     summary = {
         "instance": instance.name,
-        "success": ok and not unreachable,
-        "steps": m["steps"],
-        "step_lower_bound": m["step_lower_bound"],
-        "actions": m["actions"],
-        "single_arm_optimum": m["single_arm_actions"],
-        "unreachable_grasps": unreachable,
-        "what_ran": "task planner node over DDS + SDAR-T symbolic plan + IK reachability check",
-        "not_in_this_build": "SDAR-M motion planning, MuJoCo execution, UR driver shim",
+        "success": valid,
+        "steps": m.steps,
+        "step_lower_bound": m.step_lower_bound,
+        "actions": m.actions,
+        "single_arm_optimum": m.single_arm_actions,
+        "makespan_s": round(m.makespan_s, 2),
+        "planning_time_s": round(m.plan_time_s, 3),
+        "step_plan_times_s": times,
+        "modes": doc["metrics"]["modes"],
+        "wall_time_s": round(wall, 2),
+        "validation": verdict,
+        "not_in_this_build": "MuJoCo simulation and execution through the UR driver shim",
     }
     (OUT / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
-        f"[demo] {m['steps']} steps (lower bound {m['step_lower_bound']}), {m['actions']} "
-        f"actions (single-arm optimum {m['single_arm_actions']}); every grasp "
-        f"{'reachable' if not unreachable else 'NOT reachable: ' + str(unreachable)}"
+        f"[demo] {m.steps} steps (lower bound {m.step_lower_bound}), {m.actions} actions "
+        f"(single-arm optimum {m.single_arm_actions}), makespan {m.makespan_s:.1f} s, "
+        f"planning {m.plan_time_s:.2f} s; modes {doc['metrics']['modes']}"
     )
-    print("[demo] not in this build yet: motion planning (SDAR-M), simulation, execution")
+    print(f"[demo] the plan {verdict}")
+    print("[demo] not in this build yet: MuJoCo simulation, execution through the driver shim")
     print(f"[demo] wrote {OUT}/plan.json, summary.json, start.png, goal.png")
-    return 0 if summary["success"] else 1
+    return 0 if valid else 1
 
 
 if __name__ == "__main__":
