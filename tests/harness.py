@@ -73,22 +73,13 @@ def call_service(node, srv_type, name: str, request, *, timeout: float = SERVICE
 
     One client per service and node is kept and reused for the node's lifetime.
     """
-    import rclpy
 
     clients = node.__dict__.setdefault("_sdar_clients", {})
     if name not in clients:
         clients[name] = node.create_client(srv_type, name)
     client = clients[name]
     assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
-    future = client.call_async(request)
-    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        executor.spin_until_future_complete(future, timeout_sec=timeout)
-    finally:
-        executor.remove_node(node)
-    assert future.done(), f"{name} did not answer within {timeout} s"
-    return future.result()
+    return spin_until(node, client.call_async(request), timeout)
 
 
 def spin_until(node, future, timeout: float):

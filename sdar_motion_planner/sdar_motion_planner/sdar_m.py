@@ -171,9 +171,7 @@ class MotionPlanner:
             self.scene.attach(arm, opt.object_id, np.linalg.inv(opt.grasp.object_T_tcp))
         for arm in ARMS:
             if arm not in (held or {}):
-                self.scene.set_fingers(
-                    arm, (openings or {}).get(arm, self.cell.gripper.max_opening)
-                )
+                self.scene.set_fingers(arm, (openings or {}).get(arm, self.openings[arm]))
 
     # -- entry point ------------------------------------------------------------------------
     def plan_step(
@@ -589,11 +587,11 @@ class MotionPlanner:
         parts: list[TimedTrajectory] = []
         openings = {a: o.grasp.opening for a, o in options.items()}
         # Pre-shape: each acting gripper opens to its grasp opening as the step starts;
-        # during the transit it may still be anywhere between the old and new opening.
+        # the plan checker models the fingers there from that event on, and so does this.
         events = [
             GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening) for a, o in options.items()
         ]
-        transit = {a: max(self.openings[a], openings.get(a, 0.0)) for a in ARMS}
+        transit = {a: openings.get(a, self.openings[a]) for a in ARMS}
         q = q_start
         self._scene_state(current, openings=transit)
         if untangle:
@@ -631,15 +629,15 @@ class MotionPlanner:
 
         if not leg(0, direct=False):
             return None
-        self._scene_state(current, openings={**transit, **openings})
+        self._scene_state(current, openings=transit)
         if not leg(1, direct=True):
             return None
         gripper("close")
-        self._scene_state(after_pick, held=options)
+        self._scene_state(after_pick, held=options, openings=transit)
         if not leg(0, direct=True) or not leg(2, direct=False) or not leg(3, direct=True):
             return None
         gripper("open")
-        self._scene_state(placed, openings={**transit, **openings})
+        self._scene_state(placed, openings=transit)
         if not leg(2, direct=True):
             return None
         return concatenate(parts), events
@@ -651,6 +649,13 @@ class MotionPlanner:
         order = self._sequential_order(options, current)
         if order is None:
             return None
+        saved_openings = dict(self.openings)
+        try:
+            return self._sequential_halves(options, current, q_start, order)
+        finally:
+            self.openings = saved_openings  # plan_step records the openings on success
+
+    def _sequential_halves(self, options, current, q_start, order):
         parts, events = [], []
         q = q_start
         state = dict(current)
@@ -676,4 +681,6 @@ class MotionPlanner:
             parts.append(traj)
             q = traj.q[-1]
             state[options[arm].object_id] = options[arm].to_pose
+            # The fingers stay at the grasp opening for the rest of the step.
+            self.openings[arm] = options[arm].grasp.opening
         return concatenate(parts), events
