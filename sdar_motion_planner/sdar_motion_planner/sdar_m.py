@@ -144,6 +144,9 @@ class MotionPlanner:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.scene = CollisionScene(cell, objects, margin=self.options.collision_margin)
         self.lower, self.upper = cell.planning_bounds()
+        g = cell.gripper
+        # Room a finger pad needs beside an object [m] (buffers keep it from later goals).
+        self._finger_room = g.finger_thickness + g.finger_clearance + self.options.collision_margin
         self._grasps = {
             oid: sample_grasps(
                 cell,
@@ -210,15 +213,27 @@ class MotionPlanner:
         ik_time = motion_time = 0.0
         reasons = []
         candidates = list(task_plan.candidates)
+        # Pass 1 looks for a synchronous pair over every candidate (selection is cheap);
+        # pass 2 lets the rest fall back to sequential pairs and single-object steps.
+        passes = [(candidates, False)]
         if self.options.allow_fallbacks:
-            candidates += self._single_arm_candidates(candidates, current, goal)
-        for index, candidate in enumerate(candidates):
+            extra = self._single_arm_candidates(candidates, current, goal)
+            passes.append((candidates + extra, True))
+        planned: set[int] = set()  # candidates whose pairs already went to motion planning
+        attempts = [(i, c, seq) for cands, seq in passes for i, c in enumerate(cands)]
+        for index, candidate, sequential in attempts:
+            if index in planned:
+                continue
             t0 = time.perf_counter()
-            pairs, why = self._select(candidate, current, goal, q_start)
+            pairs, why = self._select(
+                candidate, current, goal, q_start, allow_sequential=sequential
+            )
             ik_time += time.perf_counter() - t0
             if not pairs:
-                reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
+                if sequential or not self.options.allow_fallbacks:
+                    reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
                 continue
+            planned.add(index)
             t0 = time.perf_counter()
             for options in pairs:
                 result = self._plan_motion(options, current, q_start)
@@ -354,8 +369,14 @@ class MotionPlanner:
         current: Mapping[int, Pose2],
         goal: Mapping[int, Pose2],
         q_start: npt.NDArray[np.float64],
+        *,
+        allow_sequential: bool = True,
     ) -> tuple[list[dict[str, ArmOption]], str]:
-        """Ranked collision-checked option pairs for one candidate, or a reason."""
+        """Ranked collision-checked option pairs for one candidate, or a reason.
+
+        With ``allow_sequential`` a candidate without any synchronous pair may return
+        pairs that are only feasible one arm at a time.
+        """
         lifted = set(candidate.object_ids)
         remaining = {i: p for i, p in current.items() if i not in lifted}
         unfinished = {
@@ -385,6 +406,7 @@ class MotionPlanner:
                     rng=self.rng,
                     count=self.options.buffer_candidates,
                     extra_occupied=extra,
+                    goal_margin=self._finger_room,
                 )
                 if not targets:
                     return [], f"no free buffer for object {oid}"
@@ -421,7 +443,7 @@ class MotionPlanner:
                 checked.append(p)
                 if len(checked) >= 3:
                     break
-        if not checked and self.options.allow_fallbacks and len(per_arm) == 2:
+        if not checked and allow_sequential and self.options.allow_fallbacks and len(per_arm) == 2:
             # No synchronous pair: keep pairs whose arms are each free alone (sequential),
             # the second arm checked in the arrangement the first one leaves.
             for p in pairs:

@@ -24,6 +24,7 @@ def sample_buffers(
     count: int = 1,
     samples: int = 400,
     extra_occupied: tuple[tuple[ObjectSpec, Pose2], ...] = (),
+    goal_margin: float | None = None,
 ) -> list[Pose2]:
     """Up to ``count`` non-overlapping buffer poses for ``spec``, nearest to ``near`` first.
 
@@ -35,6 +36,9 @@ def sample_buffers(
 
     Args:
         near: (x, y) [m] the buffer should be close to (short transfers).
+        goal_margin: gap [m] preferred between a buffer and the remaining goals
+            (default ``limits.clearance``); a motion planner asks for room for the finger
+            pads, so the buffered object can still be grasped once its neighbours arrive.
         rng: randomness for the sampled positions and yaws.
         samples: positions tried.
     """
@@ -61,7 +65,7 @@ def sample_buffers(
             continue
         if any(_overlaps(spec, pose, other) for other in preferred + fallback):
             continue
-        if _hits(spec, pose, soft, sxy, sr, margin):
+        if _hits(spec, pose, soft, sxy, sr, margin if goal_margin is None else goal_margin):
             fallback.append(pose)
         else:
             preferred.append(pose)
