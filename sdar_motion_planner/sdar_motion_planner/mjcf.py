@@ -69,6 +69,46 @@ def _body_xml(tree: KinematicTree, link: str, depth: int, lines: list[str], cell
         lines.append(f"{pad}</body>")
 
 
+# Order of an arm's bodies along the chain; bodies fewer than three apart never count as
+# colliding (their shells overlap at the joints by design) — the rule the planner's
+# collision model uses too.
+CHAIN = (
+    "base",
+    "shoulder",
+    "upper_arm",
+    "forearm",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
+    "tool0",
+    "finger",
+)
+
+
+def _chain_index(link: str) -> int:
+    for k, key in enumerate(CHAIN):
+        if key in link:
+            return k
+    return -1
+
+
+def contact_exclusions(tree: KinematicTree) -> list[tuple[str, str]]:
+    """Body pairs MuJoCo must not collide.
+
+    Near neighbours on one arm, and each base and shoulder against the table they are
+    mounted on (the table's geometry belongs to MuJoCo's world body).
+    """
+    out = []
+    arm_links = [name for name in tree.links if name != tree.root]
+    for i, a in enumerate(arm_links):
+        for b in arm_links[i + 1 :]:
+            if a.split("_")[0] == b.split("_")[0] and abs(_chain_index(a) - _chain_index(b)) < 3:
+                out.append((a, b))
+        if _chain_index(a) < 2:
+            out.append(("world", a))
+    return out
+
+
 def tree_to_mjcf(tree: KinematicTree, cell: Cell, *, timestep: float = 0.002) -> str:
     """MJCF text of the cell (no objects)."""
     arm_joints = [j for j in tree.joints if j.kind == "revolute"]
@@ -98,6 +138,10 @@ def tree_to_mjcf(tree: KinematicTree, cell: Cell, *, timestep: float = 0.002) ->
     ]
     _body_xml(tree, tree.root, 2, lines, cell)
     lines.append("  </worldbody>")
+    lines.append("  <contact>")
+    for a, b in contact_exclusions(tree):
+        lines.append(f"    <exclude body1={quoteattr(a)} body2={quoteattr(b)}/>")
+    lines.append("  </contact>")
     lines.append("  <equality>")
     for m in mirrors:
         lines.append(
