@@ -79,6 +79,16 @@ def test_plan_motion_between_two_processes(launch, client_node):
     resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", req, timeout=60.0)
     assert resp.status == PlanMotion.Response.SUCCESS
 
+    # A start state in collision (left upper arm and forearm flat on the table).
+    crashed = _home_joint_state()
+    positions = list(crashed.position)
+    positions[1] = positions[2] = 0.0
+    crashed.position = positions
+    req.joint_state = crashed
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", req)
+    assert resp.status == PlanMotion.Response.START_IN_COLLISION
+    assert "collision" in resp.message and "left_" in resp.message
+
 
 def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
     from sdar_motion_planner.cell import load_cell

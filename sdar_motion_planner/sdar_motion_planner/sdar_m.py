@@ -244,9 +244,17 @@ class MotionPlanner:
                     result.sub_task, result.candidate_index = candidate, index
                     result.ik_time_s, result.motion_time_s = ik_time, motion_time
                     result.plan_time_s = time.perf_counter() - t_all
+                    _log.debug(
+                        "candidate %d %s planned %s in %.3f s",
+                        index,
+                        candidate.object_ids,
+                        result.mode.value,
+                        result.plan_time_s,
+                    )
                     return result
             motion_time += time.perf_counter() - t0
             reasons.append(f"candidate {index} {candidate.object_ids}: motion planning failed")
+        _log.debug("no candidate could be planned: %s", reasons)
         status = (
             StepStatus.NO_FEASIBLE_GRASP
             if all("no collision-free" in r or "unreachable" in r for r in reasons)

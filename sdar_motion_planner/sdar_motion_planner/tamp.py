@@ -136,6 +136,7 @@ def plan_instance(
         result = planner.plan_step(task_plan, current, goal, q)
         ik += result.ik_time_s
         motion += result.motion_time_s
+        _log.debug("step %d: %s %s", index, result.status.name, result.message)
         if result.status is not StepStatus.SUCCESS:
             ids = sorted({i for c in task_plan.candidates for i in c.object_ids})
             return finish(

@@ -1,0 +1,75 @@
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sdar_motion_planner.cell import load_cell
+from sdar_motion_planner.tamp import plan_instance
+from sdar_sim_bridge.playback import play_step
+from sdar_sim_bridge.scene import SimScene
+from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape, wrap_angle
+from sdar_task_planner.instance_io import load_instance
+
+REPO = Path(__file__).resolve().parents[2]
+POSITION_TOL = 0.005  # [m]
+ANGLE_TOL = math.radians(3.0)
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell(REPO / "config" / "cell.yaml")
+
+
+def _assert_at(sim, oid, target):
+    state = sim.object_states()[oid]
+    d = math.hypot(state.pose.x - target.x, state.pose.y - target.y)
+    a = abs(wrap_angle(state.pose.theta - target.theta))
+    assert d < POSITION_TOL and a < ANGLE_TOL, (oid, d, math.degrees(a))
+    assert state.tilt < ANGLE_TOL and state.held_by is None
+
+
+def test_servos_hold_home_under_gravity(cell):
+    sim = SimScene(cell, {}, {})
+    sim.step(500)
+    assert np.max(np.abs(sim.arm_positions() - cell.home_q)) < 1e-3
+
+
+def test_each_arm_picks_and_places_a_box(cell):
+    """Running example, step 0: left and right each move one object to its goal."""
+    inst = load_instance(REPO / "config" / "instances" / "running_example.yaml", cell.tabletop)
+    plan = plan_instance(inst, cell, seed=0, max_steps=1)
+    step = plan.steps[0].to_dict()
+    assert {m["arm"] for m in step["moves"]} == {"left", "right"}
+    sim = SimScene(cell, inst.objects, inst.start, q=step["trajectory"]["q"][0])
+    error = play_step(sim, step)
+    assert error < 0.02  # [rad] UR-like path tolerance
+    for m in step["moves"]:
+        _assert_at(sim, m["object"], Pose2(*m["to"]))
+    moved = {m["object"] for m in step["moves"]}
+    for oid, pose in inst.start.items():
+        if oid not in moved:
+            _assert_at(sim, oid, pose)
+
+
+def test_two_arms_swap_two_boxes(cell):
+    box = (0.04, 0.035, 0.05)
+    objects = {0: ObjectSpec(0, Shape.BOX, box), 1: ObjectSpec(1, Shape.BOX, box)}
+    start = {0: Pose2(-0.08, 0.0, 0.0), 1: Pose2(0.08, 0.0, 0.0)}
+    goal = {0: Pose2(0.08, 0.0, 0.4), 1: Pose2(-0.08, 0.0, -0.4)}
+    inst = Instance("swap", "custom", objects, start, goal)
+    plan = plan_instance(inst, cell, seed=0)
+    assert plan.success and len(plan.steps) == 1 and plan.steps[0].kind == "swap"
+    step = plan.steps[0].to_dict()
+    sim = SimScene(cell, objects, start, q=step["trajectory"]["q"][0])
+    play_step(sim, step)
+    for oid, target in goal.items():
+        _assert_at(sim, oid, target)
+
+
+def test_closing_on_nothing_holds_nothing(cell):
+    objects = {0: ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.05))}
+    sim = SimScene(cell, objects, {0: Pose2(0.0, 0.0, 0.0)})
+    sim.set_gripper("left", 0.0)
+    sim.step(300)
+    assert sim.held == {}
+    assert sim.finger_positions()["left"] > 0.04  # fully closed
