@@ -209,6 +209,22 @@ class SimScene:
         self.data.eq_active[self._weld[(arm, oid)]] = 0
 
     # -- observation ----------------------------------------------------------------------
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """Geom pairs in contact that involve an arm and are not a grasp (names)."""
+        m, out = self.model, []
+        for k in range(self.data.ncon):
+            c = self.data.contact[k]
+            a, b = m.geom(c.geom1).name, m.geom(c.geom2).name
+            arm_a, arm_b = a.startswith(("left_", "right_")), b.startswith(("left_", "right_"))
+            if not (arm_a or arm_b):
+                continue
+            if ("finger" in a and b.startswith("object_")) or (
+                "finger" in b and a.startswith("object_")
+            ):
+                continue  # fingers on an object: a grasp
+            out.append((a, b))
+        return out
+
     def arm_positions(self) -> npt.NDArray[np.float64]:
         """Measured arm joint positions (12,) [rad]."""
         return self.data.qpos[self._qadr].copy()
