@@ -208,6 +208,32 @@ class SimScene:
         oid = self.held.pop(arm)
         self.data.eq_active[self._weld[(arm, oid)]] = 0
 
+    # -- rendering ------------------------------------------------------------------------
+    def render(
+        self, camera: str = "oblique", width: int = 640, height: int = 480
+    ) -> npt.NDArray[np.uint8]:
+        """An RGB image (height, width, 3) from a named MJCF camera ("top", "oblique").
+
+        Needs an OpenGL context: headless machines set ``MUJOCO_GL=egl``.
+        """
+        if self.model.camera(camera).id < 0:  # pragma: no cover - mujoco raises first
+            raise ValueError(f"unknown camera {camera!r}")
+        key = (width, height)
+        if getattr(self, "_renderer_key", None) != key:
+            self.close()
+            self._renderer = mujoco.Renderer(self.model, height, width)
+            self._renderer_key = key
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Release the renderer's OpenGL context, if any."""
+        renderer = getattr(self, "_renderer", None)
+        if renderer is not None:
+            renderer.close()
+            self._renderer = None
+            self._renderer_key = None
+
     # -- observation ----------------------------------------------------------------------
     def arm_contacts(self) -> list[tuple[str, str]]:
         """Geom pairs in contact that involve an arm and are not a grasp (names)."""

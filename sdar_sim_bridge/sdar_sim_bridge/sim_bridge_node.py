@@ -54,6 +54,10 @@ class SimBridgeParams:
     real_time_factor: float
     objects_rate: float
     prefixes: tuple[str, str]
+    render_dir: str
+    render_rate: float
+    render_camera: str
+    render_size: tuple[int, int]
 
 
 def declare_params(node: Node) -> SimBridgeParams:
@@ -88,6 +92,22 @@ def declare_params(node: Node) -> SimBridgeParams:
         prefixes=(
             str(declare("left_prefix", "left_", "tf_prefix of the left arm.", **string)),
             str(declare("right_prefix", "right_", "tf_prefix of the right arm.", **string)),
+        ),
+        render_dir=str(
+            declare(
+                "render_dir",
+                "",
+                "Directory for rendered PNG frames; empty = "
+                "no rendering (needs MUJOCO_GL=egl headless).",
+                **string,
+            )
+        ),
+        render_rate=float(declare("render_rate", 10.0, "Frames per simulated second.")),
+        render_camera=str(
+            declare("render_camera", "oblique", "MJCF camera: top or oblique.", **string)
+        ),
+        render_size=tuple(
+            int(v) for v in declare("render_size", [640, 480], "Frame width and height [px].")
         ),
     )
 
@@ -162,6 +182,8 @@ class SimBridgeNode(Node):
     def _run(self) -> None:
         dt = self.sim.model.opt.timestep
         objects_every = max(1, round(1.0 / (self.params.objects_rate * dt)))
+        render_every = max(1, round(1.0 / (max(self.params.render_rate, 1e-3) * dt)))
+        frame = 0
         wall0, sim0, k = time.monotonic(), self.sim.time, 0
         while not self._stop.is_set() and rclpy.ok():
             with self._lock:
@@ -169,6 +191,9 @@ class SimBridgeNode(Node):
                     self._advance(1)
                     k += 1
                     self._publish_state(objects=(k % objects_every == 0))
+                    if self.params.render_dir and k % render_every == 0:
+                        self._render_frame(frame)
+                        frame += 1
             rtf = self.params.real_time_factor
             if rtf > 0:
                 ahead = (self.sim.time - sim0) / rtf - (time.monotonic() - wall0)
@@ -211,6 +236,15 @@ class SimBridgeNode(Node):
             for arm in self.cell.arms:
                 self._scaling_pub[arm].publish(Float64(data=self.controllers[arm].speed_scaling))
             self._publish_contacts(stamp)
+
+    def _render_frame(self, index: int) -> None:
+        from PIL import Image
+
+        width, height = self.params.render_size
+        image = self.sim.render(self.params.render_camera, width, height)
+        out = Path(self.params.render_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(image).save(out / f"frame_{index:06d}.png")
 
     def _publish_contacts(self, stamp: Time) -> None:
         contacts = self.sim.arm_contacts()
@@ -335,6 +369,7 @@ class SimBridgeNode(Node):
         """Stop the physics thread first."""
         self._stop.set()
         self._thread.join(timeout=5.0)
+        self.sim.close()
         super().destroy_node()
 
 

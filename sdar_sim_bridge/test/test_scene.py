@@ -73,3 +73,16 @@ def test_closing_on_nothing_holds_nothing(cell):
     sim.step(300)
     assert sim.held == {}
     assert sim.finger_positions()["left"] > 0.04  # fully closed
+
+
+def test_headless_rendering_from_named_cameras(cell):
+    sim = SimScene(
+        cell, {0: ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.05))}, {0: Pose2(0.0, 0.0, 0.0)}
+    )
+    try:
+        top = sim.render("top", 320, 240)
+        oblique = sim.render("oblique", 320, 240)
+    finally:
+        sim.close()
+    assert top.shape == oblique.shape == (240, 320, 3)
+    assert top.std() > 5 and not np.array_equal(top, oblique)  # a scene, not a blank frame
