@@ -182,9 +182,23 @@ class SimScene:
             if not self._closing[arm] or arm in self.held:
                 continue
             for oid, pads in touching[arm].items():
-                if len(pads) == 2 and oid not in self.held.values():
+                if (
+                    len(pads) == 2
+                    and oid not in self.held.values()
+                    and self._between_pads(arm, oid)
+                ):
                     self._attach(arm, oid)
                     break
+
+    def _between_pads(self, arm: str, oid: int) -> bool:
+        """True when the object's centre lies between the pads along the closing axis.
+
+        Both pads touching one face from the same side is a push, not a grasp.
+        """
+        a, b = (self.data.geom_xpos[g] for g in sorted(self._pads[arm]))
+        axis = b - a
+        s = float(np.dot(self.data.xpos[self._object_body[oid]] - a, axis) / np.dot(axis, axis))
+        return 0.0 < s < 1.0
 
     def _attach(self, arm: str, oid: int) -> None:
         m, d = self.model, self.data

@@ -86,3 +86,40 @@ def test_headless_rendering_from_named_cameras(cell):
         sim.close()
     assert top.shape == oblique.shape == (240, 320, 3)
     assert top.std() > 5 and not np.array_equal(top, oblique)  # a scene, not a blank frame
+
+
+def _drive(sim, q_target, seconds):
+    q0 = sim.arm_positions()
+    steps = int(seconds / sim.model.opt.timestep)
+    for k in range(steps):
+        sim.set_arm_targets(q0 + (q_target - q0) * min(1.0, (k + 1) / (0.7 * steps)))
+        sim.step()
+
+
+def test_an_arm_driven_into_the_table_is_stopped_and_reported(cell):
+    sim = SimScene(cell, {}, {})
+    target = cell.home_q.copy()
+    target[1] = 0.6  # shoulder lift far below horizontal: the arm would go through the table
+    _drive(sim, target, 2.0)
+    contacts = sim.arm_contacts()
+    assert any("table" in a or "table" in b for a, b in contacts), contacts
+    assert sim.arm_positions()[1] < 0.45  # it did not pass through
+
+
+def test_objects_that_are_not_held_can_be_pushed(cell):
+    from sdar_motion_planner.arm_ik import arm_ik, top_down_tcp
+
+    box = ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.06))
+    sim = SimScene(cell, {0: box}, {0: Pose2(0.0, 0.0, 0.0)})
+    # Sweep the closed gripper through the box at 3 cm height, from y = -0.1 to +0.1.
+    qs = []
+    for y in (-0.1, 0.1):
+        q, ok = arm_ik(cell, "left", top_down_tcp([0.0], [y], [0.03], [0.0]))
+        k = int(np.argmin(np.where(ok[0], np.abs(q[0] - cell.home).sum(axis=1), np.inf)))
+        qs.append(q[0, k])
+    sim.set_gripper("left", 0.0)
+    _drive(sim, np.concatenate([qs[0], cell.home]), 2.0)
+    _drive(sim, np.concatenate([qs[1], cell.home]), 2.0)
+    state = sim.object_states()[0]
+    assert state.held_by is None
+    assert math.hypot(state.pose.x, state.pose.y) > 0.02 or state.tilt > 0.3  # it moved
