@@ -1,0 +1,91 @@
+"""System test: the driver shim executes an SDAR-M motion on the simulated UR drivers."""
+
+import math
+
+import pytest
+from harness import NODE_START_TIMEOUT, run_action, spin_while
+from helpers import REPO, running_example
+
+from sdar_interfaces.action import ExecuteDualArmMotion
+from sdar_interfaces.msg import Arrangement
+
+pytestmark = pytest.mark.system
+
+EXECUTION_TIMEOUT = 120.0
+
+
+def _planned_first_step():
+    from sdar_motion_planner.cell import load_cell
+    from sdar_motion_planner.conversions import motion_to_msg
+    from sdar_motion_planner.sdar_m import MotionPlanner
+    from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
+
+    cell = load_cell(REPO / "config" / "cell.yaml")
+    inst = running_example()
+    plan = plan_next_step(
+        inst.objects,
+        inst.start,
+        inst.goal,
+        ArmState(),
+        ArmState(),
+        TaskPlannerOptions(margin=cell.tabletop.clearance),
+    )
+    result = MotionPlanner(cell, inst.objects).plan_step(plan, inst.start, inst.goal, cell.home_q)
+    assert result.trajectory is not None, result.message
+    return inst, result, motion_to_msg(result, cell, inst.objects)
+
+
+def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_node):
+    _, result, motion = _planned_first_step()
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
+        real_time_factor=2.0,
+    )
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    objects: dict = {}
+    client_node.create_subscription(
+        Arrangement, "/sdar/objects", lambda m: objects.__setitem__("latest", m), 10
+    )
+    assert spin_while(client_node, lambda: "latest" not in objects, NODE_START_TIMEOUT)
+
+    feedback = []
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=motion),
+        timeout=EXECUTION_TIMEOUT,
+        feedback=lambda f: feedback.append(f.feedback),
+    )
+    assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
+    assert feedback and max(f.progress for f in feedback) > 0.9
+    # Tracking error as the shim sees it (measurement time-aligned): UR-like tolerances.
+    assert max(f.max_tracking_error for f in feedback) < 0.05
+
+    spin_while(client_node, lambda: False, 1.0)  # one more observation after settling
+    seen = {o.id: o.pose for o in objects["latest"].objects}
+    for option in result.options.values():
+        pose, target = seen[option.object_id], option.to_pose
+        assert math.hypot(pose.x - target.x, pose.y - target.y) < 0.005
+        err = abs((pose.theta - target.theta + math.pi) % (2 * math.pi) - math.pi)
+        assert err < math.radians(3.0)
+
+    # Wrong joint names and a start far from the current state are refused with codes.
+    bad = ExecuteDualArmMotion.Goal(motion=motion)
+    bad.motion.trajectory.joint_names = [
+        n.replace("left_", "l_") for n in bad.motion.trajectory.joint_names
+    ]
+    res = run_action(client_node, ExecuteDualArmMotion, "/sdar/execute_motion", bad, timeout=30.0)
+    assert res.error_code == ExecuteDualArmMotion.Result.INVALID_JOINTS
+    assert "invalid joints" in res.error_string
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=_planned_first_step()[2]),
+        timeout=30.0,
+    )
+    assert res.error_code == ExecuteDualArmMotion.Result.START_STATE_MISMATCH
+    assert "rad from the trajectory's first point" in res.error_string
