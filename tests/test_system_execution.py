@@ -64,7 +64,7 @@ def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_no
     # Tracking error as the shim sees it (measurement time-aligned): UR-like tolerances.
     assert max(f.max_tracking_error for f in feedback) < 0.05
 
-    spin_while(client_node, lambda: False, 1.0)  # one more observation after settling
+    spin_while(client_node, lambda: True, 1.0)  # keep observing while things settle
     seen = {o.id: o.pose for o in objects["latest"].objects}
     for option in result.options.values():
         pose, target = seen[option.object_id], option.to_pose
@@ -89,3 +89,47 @@ def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_no
     )
     assert res.error_code == ExecuteDualArmMotion.Result.START_STATE_MISMATCH
     assert "rad from the trajectory's first point" in res.error_string
+
+
+def test_cancel_during_execution_stops_both_arms(launch, client_node):
+    import numpy as np
+    from harness import spin_until
+    from rclpy.action import ActionClient
+    from sensor_msgs.msg import JointState
+
+    _, _, motion = _planned_first_step()
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
+        real_time_factor=1.0,
+    )
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    joints: dict = {}
+    client_node.create_subscription(
+        JointState, "/joint_states", lambda m: joints.__setitem__("latest", m), 10
+    )
+    assert spin_while(client_node, lambda: "latest" not in joints, NODE_START_TIMEOUT)
+    client = ActionClient(client_node, ExecuteDualArmMotion, "/sdar/execute_motion")
+    try:
+        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
+        progress = []
+        handle = spin_until(
+            client_node,
+            client.send_goal_async(
+                ExecuteDualArmMotion.Goal(motion=motion),
+                feedback_callback=lambda f: progress.append(f.feedback.progress),
+            ),
+            30.0,
+        )
+        assert handle.accepted
+        assert spin_while(client_node, lambda: not progress or progress[-1] < 0.1, 60.0)
+        spin_until(client_node, handle.cancel_goal_async(), 30.0)
+        result = spin_until(client_node, handle.get_result_async(), 30.0).result
+    finally:
+        client.destroy()
+    assert result.error_code == ExecuteDualArmMotion.Result.CANCELED
+    # The arms come to rest (short deceleration), well before the planned motion would end.
+    spin_while(client_node, lambda: True, 1.5)
+    speed = np.abs(np.array(joints["latest"].velocity[:12]))
+    assert speed.max() < 0.05, speed

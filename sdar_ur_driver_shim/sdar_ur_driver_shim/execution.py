@@ -90,9 +90,11 @@ class ScaledClock:
         if now < start:
             self._last = now
             return 0.0
-        if self._last is not None:
-            self.elapsed += max(0.0, scaling) * (now - max(self._last, start))
-        self._last = now
+        # Count from the start stamp even when the first update comes after it (late
+        # messages); a stale (older) update adds nothing.
+        last = start if self._last is None else max(self._last, start)
+        self.elapsed += max(0.0, scaling) * max(0.0, now - last)
+        self._last = max(now, self._last if self._last is not None else now)
         return self.elapsed
 
 

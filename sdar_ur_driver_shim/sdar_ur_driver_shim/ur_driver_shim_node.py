@@ -110,8 +110,8 @@ def declare_params(node: Node) -> ShimParams:
         gripper_confirm_time=float(
             declare(
                 "gripper_confirm_time",
-                0.35,
-                "Trajectory time [s] after a gripper event when it is confirmed.",
+                0.5,
+                "Measured time [s] after a gripper command before it is checked.",
             )
         ),
         stop_time=float(declare("stop_time", 0.3, "Deceleration time of a stop [s].")),
@@ -300,6 +300,7 @@ class UrDriverShimNode(Node):
         )
         fired, pending = 0, []
         clock = ScaledClock()
+        measured_clock = ScaledClock()  # trajectory time at the /joint_states stamps
         end_wait = None
         while True:
             await self._sleep(p.period)
@@ -321,10 +322,14 @@ class UrDriverShimNode(Node):
                 self.grippers[e.arm].publish(Float64MultiArray(data=[travel]))
                 pending.append((elapsed, e, travel))
                 fired += 1
+            # Trajectory time of the latest measurement (the driver's own time base).
+            measured_at = measured_clock.advance(
+                self.state_stamp, start, min(self.scaling.values())
+            )
             for item in list(pending):
                 t_fired, e, travel = item
-                if elapsed - t_fired < p.gripper_confirm_time:
-                    continue
+                if measured_at - t_fired < p.gripper_confirm_time:
+                    continue  # no measurement yet from late enough after the command
                 pending.remove(item)
                 measured = self.state.get(self.finger_joint[e.arm], (None, 0))[0]
                 if measured is None:
@@ -347,10 +352,8 @@ class UrDriverShimNode(Node):
                     )
             measured_q = self._q()
             if elapsed <= traj.duration:
-                # Compare with where the arm should have been when it was measured, so the
-                # latency of /joint_states does not count as tracking error.
-                lag = min(max(0.0, now - self.state_stamp), 0.5) if self.state_stamp else 0.0
-                measured_at = max(0.0, elapsed - min(self.scaling.values()) * lag)
+                # Compare with where the arm should have been when it was measured: the
+                # stamp is the driver's own time base, so latency does not count as error.
                 error = np.abs(traj.at(measured_at) - measured_q)
                 if elapsed > 0 and error.max() > path_tol:
                     j = int(error.argmax())

@@ -42,6 +42,13 @@ def test_scaled_clock_follows_a_slowed_driver():
     assert clock.advance(4.0, start=1.0, scaling=0.25) == pytest.approx(1.5)
 
 
+def test_scaled_clock_counts_from_the_start_when_first_updated_late():
+    clock = ScaledClock()
+    assert clock.advance(1.25, start=1.0, scaling=1.0) == pytest.approx(0.25)
+    assert clock.advance(1.20, start=1.0, scaling=1.0) == pytest.approx(0.25)  # stale update
+    assert clock.advance(1.50, start=1.0, scaling=1.0) == pytest.approx(0.5)
+
+
 def test_finger_travel_and_deceleration():
     assert finger_travel(0.085, 0.085, (0.0, 0.0425)) == 0.0
     assert finger_travel(0.0, 0.085, (0.0, 0.0425)) == pytest.approx(0.0425)
