@@ -73,7 +73,7 @@ class MotionOptions:
     cylinder_yaws: int = 8
     buffer_candidates: int = 6
     options_per_arm: int = 8
-    gripper_time: float = 0.4
+    gripper_time: float = 1.0  # a 2F-85 needs ~0.6 s to close fully; slack for the driver
     collision_margin: float = 0.003
     dt: float = 0.01
     allow_fallbacks: bool = True

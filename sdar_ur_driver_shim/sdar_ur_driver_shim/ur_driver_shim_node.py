@@ -207,9 +207,6 @@ class UrDriverShimNode(Node):
         finally:
             self.destroy_timer(timer)
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def _send(self, arm: str, joints, q, qd, times, start: float) -> None:
         ns = round(start * 1e9)
         msg = JointTrajectory(joint_names=list(joints))
@@ -289,7 +286,9 @@ class UrDriverShimNode(Node):
                 f"{self.all_joints[j]} is {offset[j]:.3f} rad from the "
                 f"trajectory's first point (tolerance {p.start_tolerance})",
             )
-        start = self._now() + p.start_delay
+        # One timeline for everything: the drivers' own clock, as stamped on /joint_states
+        # (the shim's ROS clock can lag it, e.g. a stale /clock at goal start).
+        start = self.state_stamp + p.start_delay
         for arm, (joints, q, qd) in zip(
             self.arms, split(traj, list(self.joints.values())), strict=True
         ):
@@ -299,7 +298,6 @@ class UrDriverShimNode(Node):
             key=lambda e: e.time_from_start.sec + 1e-9 * e.time_from_start.nanosec,
         )
         fired, pending = 0, []
-        clock = ScaledClock()
         measured_clock = ScaledClock()  # trajectory time at the /joint_states stamps
         end_wait = None
         while True:
@@ -307,8 +305,8 @@ class UrDriverShimNode(Node):
             if goal_handle.is_cancel_requested:
                 self._stop()
                 return self._finish(goal_handle, Result.CANCELED, "canceled", canceled=True)
-            now = self._now()
-            elapsed = clock.advance(now, start, min(self.scaling.values()))
+            now = self.state_stamp
+            elapsed = measured_clock.advance(now, start, min(self.scaling.values()))
             while (
                 fired < len(events)
                 and (
@@ -322,10 +320,7 @@ class UrDriverShimNode(Node):
                 self.grippers[e.arm].publish(Float64MultiArray(data=[travel]))
                 pending.append((elapsed, e, travel))
                 fired += 1
-            # Trajectory time of the latest measurement (the driver's own time base).
-            measured_at = measured_clock.advance(
-                self.state_stamp, start, min(self.scaling.values())
-            )
+            measured_at = elapsed  # the latest measurement's trajectory time
             for item in list(pending):
                 t_fired, e, travel = item
                 if measured_at - t_fired < p.gripper_confirm_time:
@@ -334,13 +329,14 @@ class UrDriverShimNode(Node):
                 measured = self.state.get(self.finger_joint[e.arm], (None, 0))[0]
                 if measured is None:
                     continue  # this driver reports no finger joint: nothing to confirm
-                if e.action == GripperEvent.CLOSE and measured >= p.finger_range[1] - 1e-3:
+                if e.action == GripperEvent.CLOSE and measured >= travel - 1e-3:
+                    # The fingers reached the commanded close: nothing is between them.
                     self._stop()
                     return self._finish(
                         goal_handle,
                         Result.GRIPPER_FAILED,
-                        f"{e.arm} gripper closed on nothing (object "
-                        f"{e.object_id} not between the fingers)",
+                        f"{e.arm} gripper closed on nothing (object {e.object_id} not "
+                        "between the fingers)",
                     )
                 if e.action == GripperEvent.OPEN and abs(measured - travel) > 0.003:
                     self._stop()
@@ -376,6 +372,15 @@ class UrDriverShimNode(Node):
                 continue
             error = np.abs(traj.q[-1] - measured_q)
             if error.max() <= goal_tol and not pending:
+                goal_handle.publish_feedback(
+                    ExecuteDualArmMotion.Feedback(
+                        progress=1.0,
+                        time_from_start=traj.duration,
+                        max_tracking_error=float(error.max()),
+                        left_speed_scaling=self.scaling["left"],
+                        right_speed_scaling=self.scaling["right"],
+                    )
+                )
                 return self._finish(goal_handle, Result.SUCCESSFUL, "")
             end_wait = now if end_wait is None else end_wait
             if now - end_wait > goal_time_tol:
