@@ -1,10 +1,13 @@
 """System test: the driver shim executes an SDAR-M motion on the simulated UR drivers."""
 
+import math
+
 import pytest
 from harness import NODE_START_TIMEOUT, run_action, spin_while
 from helpers import REPO, running_example
 
 from sdar_interfaces.action import ExecuteDualArmMotion
+from sdar_interfaces.msg import Arrangement
 
 pytestmark = pytest.mark.system
 
@@ -32,12 +35,45 @@ def _planned_first_step():
     return inst, result, motion_to_msg(result, cell, inst.objects)
 
 
-def test_shim_refuses_bad_motions_with_codes(launch, client_node):
-    """Wrong joint names and a start far from the arms' state are refused with their codes.
+def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_node):
+    """A whole dual-arm pick-and-place through the shim puts both objects on their goals."""
+    _, result, motion = _planned_first_step()
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
+        real_time_factor=2.0,
+    )
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    objects: dict = {}
+    client_node.create_subscription(
+        Arrangement, "/sdar/objects", lambda m: objects.__setitem__("latest", m), 10
+    )
+    assert spin_while(client_node, lambda: "latest" not in objects, NODE_START_TIMEOUT)
+    feedback = []
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=motion),
+        timeout=EXECUTION_TIMEOUT,
+        feedback=lambda f: feedback.append(f.feedback),
+    )
+    assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
+    assert feedback and max(f.progress for f in feedback) > 0.9
+    # Tracking error as the shim sees it (measurement time-aligned): UR-like tolerances.
+    assert max(f.max_tracking_error for f in feedback) < 0.05
+    spin_while(client_node, lambda: True, 1.0)  # keep observing while things settle
+    seen = {o.id: o.pose for o in objects["latest"].objects}
+    for option in result.options.values():
+        pose, target = seen[option.object_id], option.to_pose
+        assert math.hypot(pose.x - target.x, pose.y - target.y) < 0.005
+        err = abs((pose.theta - target.theta + math.pi) % (2 * math.pi) - math.pi)
+        assert err < math.radians(3.0)
 
-    (Executing a whole pick-and-place through the shim is not asserted here yet: gripper
-    events fire by time and occasionally miss the dwell at a grasp; see the README.)
-    """
+
+def test_shim_refuses_bad_motions_with_codes(launch, client_node):
+    """Wrong joint names, a start far from the arms and a grasp in motion are refused."""
     _, _, motion = _planned_first_step()
     launch(
         "sdar_sim_bridge",
@@ -61,6 +97,15 @@ def test_shim_refuses_bad_motions_with_codes(launch, client_node):
     res = run_action(client_node, ExecuteDualArmMotion, "/sdar/execute_motion", far, timeout=30.0)
     assert res.error_code == ExecuteDualArmMotion.Result.START_STATE_MISMATCH
     assert "left_shoulder_pan_joint" in res.error_string
+    moving = ExecuteDualArmMotion.Goal(motion=_planned_first_step()[2])
+    points = moving.motion.trajectory.points
+    fastest = max(points, key=lambda pt: max(abs(v) for v in pt.velocities))
+    moving.motion.gripper_events[1].time_from_start = fastest.time_from_start
+    res = run_action(
+        client_node, ExecuteDualArmMotion, "/sdar/execute_motion", moving, timeout=30.0
+    )
+    assert res.error_code == ExecuteDualArmMotion.Result.INVALID_GOAL
+    assert "both arms at rest" in res.error_string
 
 
 def test_cancel_during_execution_stops_both_arms(launch, client_node):

@@ -190,7 +190,12 @@ class SimBridgeNode(Node):
                 if not self._paused:
                     self._advance(1)
                     k += 1
-                    self._publish_state(objects=(k % objects_every == 0))
+                    try:
+                        self._publish_state(objects=(k % objects_every == 0))
+                    except Exception:
+                        if not rclpy.ok():
+                            break  # Ctrl-C shut the context down under this thread
+                        raise
                     if self.params.render_dir and k % render_every == 0:
                         self._render_frame(frame)
                         frame += 1

@@ -103,6 +103,34 @@ def finger_travel(opening: float, max_opening: float, joint_range: tuple[float, 
     return min(max(0.5 * (max_opening - opening), joint_range[0]), joint_range[1])
 
 
+class FingerWatch:
+    """Decides when a commanded finger has settled, from its measured positions.
+
+    Settled = at the commanded travel, or moved away from where it was commanded and
+    then still for ``window`` [s] (closed on an object). A finger that has not started
+    moving yet (the command is still on its way) is never settled.
+    """
+
+    def __init__(
+        self, commanded: float, start: float, *, window: float, motion: float, at: float = 1e-3
+    ) -> None:
+        self.commanded, self.start = commanded, start
+        self.window, self.motion, self.at = window, motion, at
+        self.history: list[tuple[float, float]] = []
+
+    def update(self, t: float, x: float) -> bool:
+        """Add a measurement at time ``t`` [s]; True once settled."""
+        self.history.append((t, x))
+        if abs(x - self.commanded) <= self.at:
+            return True
+        if abs(x - self.start) <= max(self.at, 2.0 * self.motion):
+            return False
+        # The window's samples and the last one before it (the position at its start).
+        first = next(k for k, (s, _) in enumerate(self.history) if s >= t - self.window)
+        recent = [v for _, v in self.history[max(first - 1, 0) :]]
+        return t - self.history[0][0] >= self.window and max(recent) - min(recent) < self.motion
+
+
 def deceleration(
     q: npt.ArrayLike, qd: npt.ArrayLike, *, duration: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -114,3 +142,100 @@ def deceleration(
     qd = np.asarray(qd, dtype=float)
     stop = q + 0.5 * qd * duration
     return np.stack([q, stop]), np.stack([qd, np.zeros_like(qd)])
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Part of a motion between gripper actions.
+
+    Attributes:
+        events: indices of the gripper events actuated and confirmed before ``motion``.
+        t_offset: plan time [s] of the motion's first knot.
+        motion: the arm motion after those events (time from 0), or None when the arms
+            only wait (the gripper dwell the plan holds is spent confirming instead).
+    """
+
+    events: tuple[int, ...]
+    t_offset: float
+    motion: DualTrajectory | None
+
+
+def _velocity_at(traj: DualTrajectory, t: float) -> npt.NDArray[np.float64]:
+    if traj.qd is not None:
+        return np.array([np.interp(t, traj.t, traj.qd[:, j]) for j in range(traj.qd.shape[1])])
+    if len(traj.t) < 2:
+        return np.zeros(traj.q.shape[1])
+    k = int(np.clip(np.searchsorted(traj.t, t), 1, len(traj.t) - 1))
+    return (traj.q[k] - traj.q[k - 1]) / (traj.t[k] - traj.t[k - 1])
+
+
+def slice_trajectory(traj: DualTrajectory, a: float, b: float) -> DualTrajectory:
+    """The part of ``traj`` between plan times ``a`` < ``b`` [s], re-timed from 0."""
+    inside = (traj.t > a + 1e-9) & (traj.t < b - 1e-9)
+    t = np.concatenate([[a], traj.t[inside], [b]])
+    q = np.stack([traj.at(a), *traj.q[inside], traj.at(b)])
+    qd = None
+    if traj.qd is not None:
+        qd = np.stack([_velocity_at(traj, a), *traj.qd[inside], _velocity_at(traj, b)])
+    return DualTrajectory(traj.names, t - a, q, qd)
+
+
+def trim_hold(traj: DualTrajectory, tol: float = 1e-6) -> DualTrajectory | None:
+    """Drop the leading knots that hold still; None when the whole motion holds still."""
+    moved = np.flatnonzero(np.abs(traj.q - traj.q[0]).max(axis=1) > tol)
+    if moved.size == 0:
+        return None
+    first = max(int(moved[0]) - 1, 0)
+    qd = None if traj.qd is None else traj.qd[first:]
+    return DualTrajectory(traj.names, traj.t[first:] - traj.t[first], traj.q[first:], qd)
+
+
+def segments(
+    traj: DualTrajectory, event_times: Sequence[float], *, rest_speed: float = 0.01
+) -> list[Segment]:
+    """Split a motion at its gripper events, which must fall where both arms are at rest.
+
+    A gripper is actuated only with the arms still, then confirmed from its finger
+    joint before the arms move on: firing by the clock alone lets a late driver close
+    the fingers before the hand has arrived (or after it has left).
+
+    Raises:
+        ValueError: an event lies outside the motion or while an arm moves.
+    """
+    times = np.asarray(event_times, dtype=float)
+    for k, t in enumerate(times):
+        if not np.isfinite(t) or t < -1e-9 or t > traj.duration + 1e-6:
+            raise ValueError(
+                f"gripper event {k} at t={t:.3f} s lies outside the motion "
+                f"(0 to {traj.duration:.3f} s)"
+            )
+        speed = np.abs(_velocity_at(traj, float(t)))
+        if speed.max() > rest_speed:
+            j = int(speed.argmax())
+            raise ValueError(
+                f"gripper event {k} at t={t:.3f} s while {traj.names[j]} moves at "
+                f"{speed[j]:.3f} rad/s: grippers are actuated only with both arms at rest"
+            )
+    boundaries = sorted({round(float(t), 6) for t in times} | {0.0})
+    boundaries = [b for b in boundaries if b < traj.duration - 1e-6]
+    out = []
+    for k, a in enumerate(boundaries):
+        b = boundaries[k + 1] if k + 1 < len(boundaries) else traj.duration
+        events = tuple(int(i) for i in np.flatnonzero(np.abs(times - a) < 1e-6))
+        motion = slice_trajectory(traj, a, b)
+        if motion.qd is not None:
+            # Checked at rest above; exact zeros, as a JTC demands of a final point.
+            if events:
+                motion.qd[0] = 0.0
+            if k + 1 < len(boundaries):
+                motion.qd[-1] = 0.0
+        offset = a
+        if events:
+            trimmed = trim_hold(motion)  # the dwell is spent confirming the gripper
+            offset += motion.duration - (trimmed.duration if trimmed is not None else 0.0)
+            motion = trimmed
+        out.append(Segment(events, offset, motion))
+    late = tuple(int(i) for i in np.flatnonzero(times >= traj.duration - 1e-6))
+    if late:
+        out.append(Segment(late, traj.duration, None))
+    return out

@@ -2,10 +2,12 @@
 
 Action ``/sdar/execute_motion`` (ExecuteDualArmMotion): splits the 12-DoF
 trajectory into one JointTrajectory per arm on each driver's JTC topic, both
-stamped with one start time; sends gripper commands at their planned times and
-confirms them from /joint_states; watches /joint_states against path and goal
-tolerances in scaled time (a slowed driver is followed); refuses to start far
-from the first point; on cancel, stops both arms with a short deceleration.
+stamped with one start time. The motion runs in segments between gripper events
+(the planner puts them where both arms rest): each segment is followed to its
+goal, then the grippers are commanded and confirmed from their finger joints on
+/joint_states before the arms move on. Path and goal tolerances are watched in
+scaled time (a slowed driver is followed); a start far from the first point is
+refused; on cancel, both arms stop with a short deceleration.
 """
 
 from __future__ import annotations
@@ -28,7 +30,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from sdar_interfaces.action import ExecuteDualArmMotion
 from sdar_interfaces.msg import GripperEvent
 
-from .execution import ScaledClock, check_trajectory, deceleration, finger_travel, split
+from .execution import (
+    FingerWatch,
+    ScaledClock,
+    check_trajectory,
+    deceleration,
+    finger_travel,
+    segments,
+    split,
+)
 
 Result = ExecuteDualArmMotion.Result
 SUFFIXES = (
@@ -56,6 +66,9 @@ class ShimParams:
     finger_range: tuple[float, float]
     close_squeeze: float
     gripper_confirm_time: float
+    gripper_settle_window: float
+    gripper_settle_motion: float
+    gripper_timeout: float
     stop_time: float
     joint_state_timeout: float
 
@@ -110,8 +123,26 @@ def declare_params(node: Node) -> ShimParams:
         gripper_confirm_time=float(
             declare(
                 "gripper_confirm_time",
-                0.5,
-                "Measured time [s] after a gripper command before it is checked.",
+                0.3,
+                "Least time [s, driver clock] after a gripper command before it is checked.",
+            )
+        ),
+        gripper_settle_window=float(
+            declare(
+                "gripper_settle_window",
+                0.2,
+                "A finger is settled when it moved less than gripper_settle_motion "
+                "over this window [s].",
+            )
+        ),
+        gripper_settle_motion=float(
+            declare("gripper_settle_motion", 0.0005, "See gripper_settle_window [m].")
+        ),
+        gripper_timeout=float(
+            declare(
+                "gripper_timeout",
+                3.0,
+                "Longest wait [s, driver clock] for a gripper to settle before it is checked.",
             )
         ),
         stop_time=float(declare("stop_time", 0.3, "Deceleration time of a stop [s].")),
@@ -267,6 +298,27 @@ class UrDriverShimNode(Node):
         except ValueError as err:
             code = Result.INVALID_JOINTS if "invalid joints" in str(err) else Result.INVALID_GOAL
             return self._finish(goal_handle, code, str(err))
+        events = list(goal.motion.gripper_events)
+        try:
+            plan = segments(
+                traj, [e.time_from_start.sec + 1e-9 * e.time_from_start.nanosec for e in events]
+            )
+        except ValueError as err:
+            return self._finish(goal_handle, Result.INVALID_GOAL, str(err))
+        for e in events:
+            if e.arm not in self.arms or e.action not in (GripperEvent.OPEN, GripperEvent.CLOSE):
+                return self._finish(
+                    goal_handle,
+                    Result.INVALID_GOAL,
+                    f"gripper event for arm {e.arm!r} action {e.action!r}: arms are "
+                    f"{list(self.arms)}, actions {GripperEvent.OPEN!r}/{GripperEvent.CLOSE!r}",
+                )
+            if not (np.isfinite(e.opening) and 0.0 <= e.opening <= p.max_opening):
+                return self._finish(
+                    goal_handle,
+                    Result.INVALID_GOAL,
+                    f"gripper event opening {e.opening} m is outside 0..{p.max_opening} m",
+                )
         waited = 0.0
         while not self.have_state and waited < p.joint_state_timeout:
             await self._sleep_wall(0.05)
@@ -286,84 +338,132 @@ class UrDriverShimNode(Node):
                 f"{self.all_joints[j]} is {offset[j]:.3f} rad from the "
                 f"trajectory's first point (tolerance {p.start_tolerance})",
             )
-        # One timeline for everything: the drivers' own clock, as stamped on /joint_states
-        # (the shim's ROS clock can lag it, e.g. a stale /clock at goal start).
+        for index, segment in enumerate(plan):
+            failure = await self._actuate(goal_handle, [events[k] for k in segment.events])
+            if failure is None and segment.motion is not None:
+                failure = await self._follow(
+                    goal_handle, segment, traj.duration, path_tol, goal_tol, goal_time_tol
+                )
+            if failure is not None:
+                code, message = failure
+                if code != Result.CANCELED and len(plan) > 1:
+                    message = f"segment {index + 1}/{len(plan)}: {message}"
+                return self._finish(goal_handle, code, message, canceled=code == Result.CANCELED)
+        goal_handle.publish_feedback(
+            ExecuteDualArmMotion.Feedback(
+                progress=1.0,
+                time_from_start=traj.duration,
+                max_tracking_error=float(np.abs(traj.q[-1] - self._q()).max()),
+                left_speed_scaling=self.scaling["left"],
+                right_speed_scaling=self.scaling["right"],
+            )
+        )
+        return self._finish(goal_handle, Result.SUCCESSFUL, "")
+
+    def _canceled(self, goal_handle) -> tuple[int, str] | None:
+        if goal_handle.is_cancel_requested:
+            self._stop()
+            return Result.CANCELED, "canceled"
+        return None
+
+    async def _actuate(self, goal_handle, events) -> tuple[int, str] | None:
+        """Command each gripper of ``events`` (arms at rest) and confirm it settled.
+
+        Confirmed from the finger joint on /joint_states, timed by its stamps: once the
+        finger is at the command, or has moved and stopped (or ``gripper_timeout``
+        passed), an open must be at the commanded travel and a close must have stopped
+        short of it (on the object).
+        """
+        p = self.params
+        if not events:
+            return None
+        commanded = {}
+        for e in events:
+            opening = e.opening - (p.close_squeeze if e.action == GripperEvent.CLOSE else 0)
+            commanded[e.arm] = finger_travel(opening, p.max_opening, p.finger_range)
+            self.grippers[e.arm].publish(Float64MultiArray(data=[commanded[e.arm]]))
+        t0 = self.state_stamp
+        watches = {
+            arm: FingerWatch(
+                travel,
+                self.state[self.finger_joint[arm]][0],
+                window=p.gripper_settle_window,
+                motion=p.gripper_settle_motion,
+            )
+            for arm, travel in commanded.items()
+            if self.finger_joint[arm] in self.state  # a driver without one: nothing to watch
+        }
+        while True:
+            await self._sleep(p.period)
+            if (failure := self._canceled(goal_handle)) is not None:
+                return failure
+            now = self.state_stamp - t0
+            settled = [
+                w.update(now, self.state[self.finger_joint[a]][0]) for a, w in watches.items()
+            ]
+            if now >= p.gripper_timeout or (now >= p.gripper_confirm_time and all(settled)):
+                break
+        for e in events:
+            measured = self.state.get(self.finger_joint[e.arm], (None, 0.0))[0]
+            travel = commanded[e.arm]
+            if measured is None:
+                continue
+            if e.action == GripperEvent.CLOSE and measured >= travel - 1e-3:
+                self._stop()
+                return (
+                    Result.GRIPPER_FAILED,
+                    f"{e.arm} gripper closed on nothing (object {e.object_id} not "
+                    "between the fingers)",
+                )
+            if e.action == GripperEvent.OPEN and abs(measured - travel) > 0.003:
+                self._stop()
+                return (
+                    Result.GRIPPER_FAILED,
+                    f"{e.arm} gripper did not open: finger at {measured:.4f} m, "
+                    f"commanded {travel:.4f} m",
+                )
+        return None
+
+    async def _follow(
+        self, goal_handle, segment, total: float, path_tol: float, goal_tol: float, goal_time_tol
+    ) -> tuple[int, str] | None:
+        """Send one segment to both drivers and follow it to its goal.
+
+        One timeline for everything: the drivers' own clock, as stamped on /joint_states
+        (the shim's ROS clock can lag it, e.g. a stale /clock at goal start).
+        """
+        p = self.params
+        traj = segment.motion
         start = self.state_stamp + p.start_delay
         for arm, (joints, q, qd) in zip(
             self.arms, split(traj, list(self.joints.values())), strict=True
         ):
             self._send(arm, joints, q, qd, traj.t, start)
-        events = sorted(
-            goal.motion.gripper_events,
-            key=lambda e: e.time_from_start.sec + 1e-9 * e.time_from_start.nanosec,
-        )
-        fired, pending = 0, []
-        measured_clock = ScaledClock()  # trajectory time at the /joint_states stamps
+        clock = ScaledClock()  # trajectory time at the /joint_states stamps
         end_wait = None
         while True:
             await self._sleep(p.period)
-            if goal_handle.is_cancel_requested:
-                self._stop()
-                return self._finish(goal_handle, Result.CANCELED, "canceled", canceled=True)
+            if (failure := self._canceled(goal_handle)) is not None:
+                return failure
             now = self.state_stamp
-            elapsed = measured_clock.advance(now, start, min(self.scaling.values()))
-            while (
-                fired < len(events)
-                and (
-                    events[fired].time_from_start.sec + 1e-9 * events[fired].time_from_start.nanosec
-                )
-                <= elapsed
-            ):
-                e = events[fired]
-                opening = e.opening - (p.close_squeeze if e.action == GripperEvent.CLOSE else 0)
-                travel = finger_travel(opening, p.max_opening, p.finger_range)
-                self.grippers[e.arm].publish(Float64MultiArray(data=[travel]))
-                pending.append((elapsed, e, travel))
-                fired += 1
-            measured_at = elapsed  # the latest measurement's trajectory time
-            for item in list(pending):
-                t_fired, e, travel = item
-                if measured_at - t_fired < p.gripper_confirm_time:
-                    continue  # no measurement yet from late enough after the command
-                pending.remove(item)
-                measured = self.state.get(self.finger_joint[e.arm], (None, 0))[0]
-                if measured is None:
-                    continue  # this driver reports no finger joint: nothing to confirm
-                if e.action == GripperEvent.CLOSE and measured >= travel - 1e-3:
-                    # The fingers reached the commanded close: nothing is between them.
-                    self._stop()
-                    return self._finish(
-                        goal_handle,
-                        Result.GRIPPER_FAILED,
-                        f"{e.arm} gripper closed on nothing (object {e.object_id} not "
-                        "between the fingers)",
-                    )
-                if e.action == GripperEvent.OPEN and abs(measured - travel) > 0.003:
-                    self._stop()
-                    return self._finish(
-                        goal_handle,
-                        Result.GRIPPER_FAILED,
-                        f"{e.arm} gripper did not open: finger at "
-                        f"{measured:.4f} m, commanded {travel:.4f} m",
-                    )
+            elapsed = clock.advance(now, start, min(self.scaling.values()))
             measured_q = self._q()
             if elapsed <= traj.duration:
                 # Compare with where the arm should have been when it was measured: the
                 # stamp is the driver's own time base, so latency does not count as error.
-                error = np.abs(traj.at(measured_at) - measured_q)
+                error = np.abs(traj.at(elapsed) - measured_q)
                 if elapsed > 0 and error.max() > path_tol:
                     j = int(error.argmax())
                     self._stop()
-                    return self._finish(
-                        goal_handle,
+                    return (
                         Result.PATH_TOLERANCE_VIOLATED,
-                        f"{self.all_joints[j]} is {error[j]:.3f} rad off the "
-                        f"path at t={elapsed:.2f} s (tolerance {path_tol})",
+                        f"{self.all_joints[j]} is {error[j]:.3f} rad off the path at "
+                        f"t={segment.t_offset + elapsed:.2f} s (tolerance {path_tol})",
                     )
                 goal_handle.publish_feedback(
                     ExecuteDualArmMotion.Feedback(
-                        progress=min(1.0, elapsed / max(traj.duration, 1e-9)),
-                        time_from_start=elapsed,
+                        progress=min(1.0, (segment.t_offset + elapsed) / max(total, 1e-9)),
+                        time_from_start=segment.t_offset + elapsed,
                         max_tracking_error=float(error.max()),
                         left_speed_scaling=self.scaling["left"],
                         right_speed_scaling=self.scaling["right"],
@@ -371,25 +471,17 @@ class UrDriverShimNode(Node):
                 )
                 continue
             error = np.abs(traj.q[-1] - measured_q)
-            if error.max() <= goal_tol and not pending:
-                goal_handle.publish_feedback(
-                    ExecuteDualArmMotion.Feedback(
-                        progress=1.0,
-                        time_from_start=traj.duration,
-                        max_tracking_error=float(error.max()),
-                        left_speed_scaling=self.scaling["left"],
-                        right_speed_scaling=self.scaling["right"],
-                    )
-                )
-                return self._finish(goal_handle, Result.SUCCESSFUL, "")
+            if error.max() <= goal_tol:
+                return None
             end_wait = now if end_wait is None else end_wait
             if now - end_wait > goal_time_tol:
                 j = int(error.argmax())
-                return self._finish(
-                    goal_handle,
+                self._stop()
+                return (
                     Result.GOAL_TOLERANCE_VIOLATED,
-                    f"{self.all_joints[j]} is {error[j]:.3f} rad from the goal "
-                    f"{goal_time_tol} s after the end (tolerance {goal_tol})",
+                    f"{self.all_joints[j]} is {error[j]:.3f} rad from the goal at "
+                    f"t={segment.t_offset + traj.duration:.2f} s, {goal_time_tol} s after "
+                    f"it was due (tolerance {goal_tol})",
                 )
 
 

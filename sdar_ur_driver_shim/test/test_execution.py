@@ -56,3 +56,53 @@ def test_finger_travel_and_deceleration():
     q, qd = deceleration([0.0, 1.0], [1.0, -2.0], duration=0.4)
     np.testing.assert_allclose(q[1], [0.2, 0.6])
     np.testing.assert_allclose(qd[1], [0.0, 0.0])
+
+
+def _pick_like():
+    """Move, hold 1 s (gripper dwell from t=1), move again: events at 0 and 1 s."""
+    t = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    x = [0.0, 0.5, 1.0, 1.0, 1.0, 1.5, 2.0]
+    v = [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    q = np.outer(x, np.ones(12))
+    qd = np.outer(v, np.ones(12))
+    return check_trajectory(NAMES, t, q, qd, NAMES)
+
+
+def test_segments_split_at_gripper_events_and_skip_the_dwell():
+    from sdar_ur_driver_shim.execution import segments
+
+    traj = _pick_like()
+    parts = segments(traj, [0.0, 1.0, 1.0, 3.0])
+    assert [p.events for p in parts] == [(0,), (1, 2), (3,)]
+    first, second, last = parts
+    np.testing.assert_allclose(first.motion.t, [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(first.motion.q[-1], np.ones(12))
+    # The hold after the close is spent confirming the gripper, not replayed.
+    assert second.t_offset == pytest.approx(2.0)
+    np.testing.assert_allclose(second.motion.t, [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(second.motion.q[[0, -1], 0], [1.0, 2.0])
+    assert last.motion is None and last.t_offset == pytest.approx(3.0)
+
+
+def test_segments_refuse_gripper_events_while_an_arm_moves():
+    from sdar_ur_driver_shim.execution import segments
+
+    with pytest.raises(ValueError, match=r"moves at 1\.000 rad/s"):
+        segments(_pick_like(), [0.5])
+    with pytest.raises(ValueError, match="outside the motion"):
+        segments(_pick_like(), [4.0])
+
+
+def test_finger_watch_waits_for_the_finger_to_move_then_stop():
+    from sdar_ur_driver_shim.execution import FingerWatch
+
+    watch = FingerWatch(0.03, 0.01, window=0.2, motion=0.0005)
+    # The command has not arrived yet: the finger sits still where it was.
+    assert not any(watch.update(0.1 * k, 0.01) for k in range(10))
+    # It closes on an object at 0.02 m and stays there.
+    assert not watch.update(1.1, 0.015)
+    assert not watch.update(1.2, 0.02)
+    assert not watch.update(1.3, 0.02)
+    assert watch.update(1.45, 0.0201)
+    # Reaching the command settles at once.
+    assert FingerWatch(0.0, 0.02, window=0.2, motion=0.0005).update(0.0, 0.0002)
