@@ -10,6 +10,7 @@ float64 makespan_s          # summed trajectory durations [s]
 float64 plan_time_s         # total planning wall time [s]
 float64 ik_time_s           # of which batched IK for sub-task selection [s]
 float64 motion_time_s       # of which motion planning and timing [s]
+float64 execution_time_s    # wall time executing through the driver shim (EXECUTE) [s]
 uint32 synchronous_steps
 uint32 untangled_steps
 uint32 sequential_steps

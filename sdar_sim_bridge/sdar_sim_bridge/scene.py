@@ -250,14 +250,17 @@ class SimScene:
 
     # -- observation ----------------------------------------------------------------------
     def arm_contacts(self) -> list[tuple[str, str]]:
-        """Geom pairs in contact that involve an arm and are not a grasp (names)."""
+        """Geom pairs in contact that involve an arm or a held object and are not a grasp."""
         m, out = self.model, []
+        held = {f"object_{oid}" for oid in self.held.values()}
         for k in range(self.data.ncon):
             c = self.data.contact[k]
             a, b = m.geom(c.geom1).name, m.geom(c.geom2).name
             arm_a, arm_b = a.startswith(("left_", "right_")), b.startswith(("left_", "right_"))
-            if not (arm_a or arm_b):
+            if not (arm_a or arm_b or a in held or b in held):
                 continue
+            if {a, b} & held and "table" in (a, b):
+                continue  # a held object still or again on the table: grasp and place
             if ("finger" in a and b.startswith("object_")) or (
                 "finger" in b and a.startswith("object_")
             ):

@@ -11,6 +11,9 @@ source of the graph; every callback goes through one lock.
 
 from __future__ import annotations
 
+import contextlib
+import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -22,7 +25,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sdar_motion_planner.cell import load_cell
@@ -53,6 +56,7 @@ class SimBridgeParams:
     instance_file: str
     real_time_factor: float
     objects_rate: float
+    state_rate: float
     prefixes: tuple[str, str]
     render_dir: str
     render_rate: float
@@ -89,6 +93,14 @@ def declare_params(node: Node) -> SimBridgeParams:
             )
         ),
         objects_rate=float(declare("objects_rate", 20.0, "Rate of /sdar/objects [Hz, sim].")),
+        state_rate=float(
+            declare(
+                "state_rate",
+                100.0,
+                "Rate of /clock and /joint_states [Hz, sim]; at most the physics rate. "
+                "Physics and the trajectory controllers run every step regardless.",
+            )
+        ),
         prefixes=(
             str(declare("left_prefix", "left_", "tf_prefix of the left arm.", **string)),
             str(declare("right_prefix", "right_", "tf_prefix of the right arm.", **string)),
@@ -126,6 +138,12 @@ class SimBridgeNode(Node):
         self.cell = load_cell(self.params.cell_file or default_cell_file())
         self.arms = dict(zip(self.cell.arms, self.params.prefixes, strict=True))
         self._lock = threading.Lock()
+        # Commands go through a queue that the physics thread drains before each step:
+        # a callback waiting for the lock can starve behind a physics loop that takes
+        # it back at once (the 1-in-N lost trajectory at a high real-time factor).
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._service_waiting = threading.Event()
+        self._in_contact = False
         self._objects, self._start = {}, {}
         if self.params.instance_file:
             inst = load_instance(Path(self.params.instance_file), self.cell.tabletop)
@@ -146,14 +164,14 @@ class SimBridgeNode(Node):
             self.create_subscription(
                 JointTrajectory,
                 f"/{prefix}scaled_joint_trajectory_controller/joint_trajectory",
-                lambda msg, a=arm: self._on_trajectory(a, msg),
+                lambda msg, a=arm: self._inbox.put((self._on_trajectory, a, msg)),
                 10,
                 callback_group=group,
             )
             self.create_subscription(
                 Float64MultiArray,
                 f"/{prefix}gripper_position_controller/commands",
-                lambda msg, a=arm: self._on_gripper(a, msg),
+                lambda msg, a=arm: self._inbox.put((self._on_gripper, a, msg)),
                 10,
                 callback_group=group,
             )
@@ -182,16 +200,21 @@ class SimBridgeNode(Node):
     def _run(self) -> None:
         dt = self.sim.model.opt.timestep
         objects_every = max(1, round(1.0 / (self.params.objects_rate * dt)))
+        state_every = max(1, round(1.0 / (max(self.params.state_rate, 1e-3) * dt)))
         render_every = max(1, round(1.0 / (max(self.params.render_rate, 1e-3) * dt)))
         frame = 0
         wall0, sim0, k = time.monotonic(), self.sim.time, 0
         while not self._stop.is_set() and rclpy.ok():
+            if self._service_waiting.is_set():
+                time.sleep(0.001)  # let a service callback take the lock
             with self._lock:
+                self._drain_inbox()
                 if not self._paused:
                     self._advance(1)
                     k += 1
                     try:
-                        self._publish_state(objects=(k % objects_every == 0))
+                        if k % state_every == 0 or k % objects_every == 0:
+                            self._publish_state(objects=(k % objects_every == 0))
                     except Exception:
                         if not rclpy.ok():
                             break  # Ctrl-C shut the context down under this thread
@@ -204,8 +227,27 @@ class SimBridgeNode(Node):
                 ahead = (self.sim.time - sim0) / rtf - (time.monotonic() - wall0)
                 if ahead > 0.002:
                     self._stop.wait(ahead)
+                elif k % 4 == 0:
+                    time.sleep(0)  # behind schedule: still let the ROS callbacks have the GIL
             elif self._paused:
                 self._stop.wait(0.01)
+
+    @contextlib.contextmanager
+    def _service_lock(self):
+        """The lock, for a service callback: the physics thread steps aside for it."""
+        self._service_waiting.set()
+        try:
+            with self._lock:
+                self._service_waiting.clear()
+                yield
+        finally:
+            self._service_waiting.clear()
+
+    def _drain_inbox(self) -> None:
+        """Apply queued trajectory and gripper commands (the lock is held)."""
+        while not self._inbox.empty():
+            handler, arm, msg = self._inbox.get_nowait()
+            handler(arm, msg)
 
     def _advance(self, steps: int) -> None:
         for _ in range(steps):
@@ -253,6 +295,12 @@ class SimBridgeNode(Node):
 
     def _publish_contacts(self, stamp: Time) -> None:
         contacts = self.sim.arm_contacts()
+        if contacts and not self._in_contact:
+            self.get_logger().warning(
+                f"arm contact at t={self.sim.time:.2f} s: "
+                + ", ".join(f"{a}-{b}" for a, b in contacts[:4])
+            )
+        self._in_contact = bool(contacts)
         if not contacts:
             return
         status = DiagnosticStatus(
@@ -277,22 +325,27 @@ class SimBridgeNode(Node):
             for p in msg.points
         ]
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        with self._lock:
-            sl = slice(0, 6) if arm == "left" else slice(6, 12)
-            try:
-                traj = accept(
-                    msg.joint_names,
-                    points,
-                    controller_joints=self.controllers[arm].joints,
-                    stamp=stamp,
-                    now=self.sim.time,
-                    current_q=self.sim.arm_positions()[sl],
-                    current_qd=self.sim.arm_velocities()[sl],
-                )
-            except TrajectoryRejected as err:
-                self.get_logger().warning(f"{arm} trajectory rejected: {err}")
-                return
-            self.controllers[arm].replace(traj, self.sim.time)
+        sl = slice(0, 6) if arm == "left" else slice(6, 12)
+        try:
+            traj = accept(
+                msg.joint_names,
+                points,
+                controller_joints=self.controllers[arm].joints,
+                stamp=stamp,
+                now=self.sim.time,
+                current_q=self.sim.arm_positions()[sl],
+                current_qd=self.sim.arm_velocities()[sl],
+            )
+        except TrajectoryRejected as err:
+            self.get_logger().warning(f"{arm} trajectory rejected: {err}")
+            return
+        late = self.sim.time - traj.start_time
+        if stamp != 0.0 and late > 0.05:
+            self.get_logger().warning(
+                f"{arm} trajectory arrived {late:.2f} s after its start stamp: "
+                "it starts part-way through (as a JTC does)"
+            )
+        self.controllers[arm].replace(traj, self.sim.time)
 
     def _on_gripper(self, arm: str, msg: Float64MultiArray) -> None:
         lo, hi = self.cell.gripper.joint_range
@@ -302,8 +355,7 @@ class SimBridgeNode(Node):
                 f"position in [{lo}, {hi}] m, got {list(msg.data)}"
             )
             return
-        with self._lock:
-            self.sim.set_gripper(arm, self.cell.gripper.max_opening - 2.0 * msg.data[0])
+        self.sim.set_gripper(arm, self.cell.gripper.max_opening - 2.0 * msg.data[0])
 
     def _on_load(
         self, request: LoadArrangement.Request, response: LoadArrangement.Response
@@ -313,7 +365,7 @@ class SimBridgeNode(Node):
             q = list(request.joint_positions) or None
             if q is not None and len(q) != 12:
                 raise ValueError(f"joint_positions must have 12 values, got {len(q)}")
-            with self._lock:
+            with self._service_lock():
                 self.sim = SimScene(self.cell, objects, poses, q=q)
                 self._objects, self._start = objects, poses
                 self._reset_controllers()
@@ -324,7 +376,7 @@ class SimBridgeNode(Node):
         return response
 
     def _on_reset(self, request, response: ResetSimulation.Response) -> ResetSimulation.Response:
-        with self._lock:
+        with self._service_lock():
             self.sim = SimScene(self.cell, self._objects, self._start)
             self._reset_controllers()
         response.success, response.message = True, "reset to home and the loaded arrangement"
@@ -333,13 +385,14 @@ class SimBridgeNode(Node):
     def _on_step(
         self, request: StepSimulation.Request, response: StepSimulation.Response
     ) -> StepSimulation.Response:
-        with self._lock:
+        with self._service_lock():
             if request.command == StepSimulation.Request.PAUSE:
                 self._paused = True
             elif request.command == StepSimulation.Request.RESUME:
                 self._paused = False
             elif request.command == StepSimulation.Request.STEP and self._paused:
                 for _ in range(request.steps):
+                    self._drain_inbox()
                     self._advance(1)
                     self._publish_state(objects=False)
             else:
@@ -359,7 +412,7 @@ class SimBridgeNode(Node):
                 f"{request.arm!r}, {request.factor}"
             )
             return response
-        with self._lock:
+        with self._service_lock():
             self.controllers[request.arm].speed_scaling = float(request.factor)
         response.success, response.message = True, ""
         return response
@@ -380,11 +433,14 @@ class SimBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the sim bridge."""
+    # The physics thread is CPU-bound Python: with the default 5 ms GIL switch interval
+    # the executor thread waited up to ~0.5 s for a trajectory message (convoy effect).
+    sys.setswitchinterval(0.0005)
     rclpy.init(args=args)
     node = None
     try:
         node = SimBridgeNode()
-        executor = MultiThreadedExecutor()
+        executor = SingleThreadedExecutor()  # one callback group: threads would only add overhead
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,23 +1,29 @@
-"""The ``/sdar/rearrange`` action (plan-only mode): SDAR-T in-process → ``/sdar/plan_motion``.
+"""The ``/sdar/rearrange`` action: SDAR-T in-process → ``/sdar/plan_motion`` → execution.
 
-Each step: SDAR-T proposes candidates, the motion planner picks and plans one,
-the world model advances to the arrangement it reports, and the next step
-starts from the last trajectory point. Feedback per step, cancel between
-steps, and the whole plan written as ``sdar-plan/1``.
+Each step: SDAR-T proposes candidates, the motion planner picks and plans one.
+PLAN_ONLY advances the world model to the arrangement the planner reports and
+starts the next step from the last trajectory point. EXECUTE sends the motion
+to ``/sdar/execute_motion`` (the UR driver shim), observes ``/sdar/objects``
+and ``/joint_states`` again and plans the next step from what is on the table:
+drift within the execution tolerance counts as where the plan put it, anything
+beyond is re-planned from its observed pose. Feedback per step and phase,
+cancel (between steps, or during execution through the shim), and the whole
+plan, as executed, written as ``sdar-plan/1``.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from sdar_interfaces.action import Rearrange
+from sdar_interfaces.action import ExecuteDualArmMotion, Rearrange
 from sdar_interfaces.msg import ArmState, Arrangement
 from sdar_interfaces.srv import PlanMotion
 
@@ -31,6 +37,7 @@ from .conversions import (
 )
 from .dependency_graph import build_dependency_graph
 from .feasibility import InfeasibleError, check_arrangement, check_objects
+from .observation import reconcile
 from .plan_format import plan_document, write_plan
 from .rearrange_records import step_from_motion
 from .sdar_t import ArmState as CoreArmState
@@ -49,6 +56,25 @@ _STATUS_NAMES = {
 }
 
 
+@dataclass(frozen=True)  # no slots: the node reads the defaults off the class
+class ExecutionParams:
+    """How EXECUTE mode judges the table and the shim.
+
+    Attributes:
+        position_tolerance: observed drift [m] within which an object counts as where
+            the plan put it (open-loop placement leaves a few mm).
+        angle_tolerance: the same for yaw [rad].
+        silence_timeout: longest time [s] without feedback from /sdar/execute_motion.
+        observe_settle: how long after the arms stop [s, /joint_states clock] an
+            observation must be stamped to be used.
+    """
+
+    position_tolerance: float = 0.01
+    angle_tolerance: float = 0.05
+    silence_timeout: float = 15.0
+    observe_settle: float = 0.3
+
+
 class RearrangeAction:
     """Action server for Rearrange, owned by the task planner node."""
 
@@ -63,7 +89,13 @@ class RearrangeAction:
         service_timeout: float,
         observe_timeout: float,
         max_steps: int,
+        execution: ExecutionParams | None = None,
     ) -> None:
+        execution = execution or ExecutionParams()
+        self.exec_pos_tol = execution.position_tolerance
+        self.exec_angle_tol = execution.angle_tolerance
+        self.execution_silence = execution.silence_timeout
+        self.observe_settle = execution.observe_settle
         self.node = node
         self.limits, self.options, self.cell = limits, options, cell
         self.output_dir, self.max_steps = output_dir, max_steps
@@ -77,6 +109,18 @@ class RearrangeAction:
         node.create_subscription(
             Arrangement, "/sdar/objects", self._on_objects, 10, callback_group=group
         )
+        self.executor_client = ActionClient(
+            node, ExecuteDualArmMotion, "/sdar/execute_motion", callback_group=group
+        )
+        self.joint_positions: dict[str, float] = {}
+        self.joint_stamp = 0.0  # [s] stamp of the latest /joint_states
+        node.create_subscription(
+            JointState,
+            "/joint_states",
+            self._on_joints,
+            10,
+            callback_group=MutuallyExclusiveCallbackGroup(),  # in order, one at a time
+        )
         self.server = ActionServer(
             node,
             Rearrange,
@@ -89,6 +133,10 @@ class RearrangeAction:
 
     def _on_objects(self, msg: Arrangement) -> None:
         self.latest_objects = msg
+
+    def _on_joints(self, msg: JointState) -> None:
+        self.joint_positions.update(zip(msg.name, (float(v) for v in msg.position), strict=False))
+        self.joint_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
     async def _sleep(self, seconds: float) -> None:
         future = Future()
@@ -141,32 +189,124 @@ class RearrangeAction:
             self.node.get_logger().warning(f"rearrange failed: {message}")
         return result
 
+    async def _observe(self, after_stamp: float | None) -> Arrangement | None:
+        """The next arrangement on /sdar/objects stamped after ``after_stamp`` [s]."""
+        deadline = time.monotonic() + self.observe_timeout
+        while True:
+            msg = self.latest_objects
+            if msg is not None:
+                stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                if after_stamp is None or stamp >= after_stamp or stamp == 0.0:
+                    return msg
+            if time.monotonic() > deadline:
+                return None
+            await self._sleep(0.05)
+
+    async def _measured_q(self) -> list[float] | None:
+        """The 12 arm joint positions from /joint_states (None when not all are seen)."""
+        deadline = time.monotonic() + self.observe_timeout
+        while not all(j in self.joint_positions for j in self.joint_names):
+            if time.monotonic() > deadline:
+                return None
+            await self._sleep(0.05)
+        return [self.joint_positions[j] for j in self.joint_names]
+
+    async def _run_motion(self, goal_handle, motion, index: int) -> tuple[int, str]:
+        """Execute one step's motion through /sdar/execute_motion.
+
+        Returns (Rearrange status, message). A shim that stops answering (no feedback
+        for ``execution_silence`` seconds) fails the goal instead of hanging it.
+        """
+        if not self.executor_client.wait_for_server(timeout_sec=0.0):
+            deadline = time.monotonic() + self.service_timeout
+            while not self.executor_client.server_is_ready():
+                if time.monotonic() > deadline:
+                    return (
+                        Rearrange.Result.SERVICE_UNAVAILABLE,
+                        f"step {index}: no /sdar/execute_motion action server within "
+                        f"{self.service_timeout:.0f} s (is ur_driver_shim_node running?)",
+                    )
+                await self._sleep(0.1)
+        heard = [time.monotonic()]
+
+        def on_feedback(_msg) -> None:
+            heard[0] = time.monotonic()
+
+        sent = self.executor_client.send_goal_async(
+            ExecuteDualArmMotion.Goal(motion=motion), feedback_callback=on_feedback
+        )
+        while not sent.done():
+            if time.monotonic() - heard[0] > self.execution_silence:
+                return (
+                    Rearrange.Result.SERVICE_UNAVAILABLE,
+                    f"step {index}: /sdar/execute_motion did not accept the motion",
+                )
+            await self._sleep(0.02)
+        handle = sent.result()
+        if not handle.accepted:
+            return Rearrange.Result.EXECUTION_FAILED, f"step {index}: the shim refused the motion"
+        result = handle.get_result_async()
+        canceling = False
+        while not result.done():
+            if goal_handle.is_cancel_requested and not canceling:
+                handle.cancel_goal_async()
+                canceling = True
+                heard[0] = time.monotonic()
+            if time.monotonic() - heard[0] > self.execution_silence:
+                return (
+                    Rearrange.Result.EXECUTION_FAILED,
+                    f"step {index}: /sdar/execute_motion went silent for "
+                    f"{self.execution_silence:.0f} s (did ur_driver_shim_node stop?)",
+                )
+            await self._sleep(0.02)
+        outcome = result.result().result
+        if outcome.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL:
+            return Rearrange.Result.SUCCEEDED, ""
+        if canceling or outcome.error_code == ExecuteDualArmMotion.Result.CANCELED:
+            return Rearrange.Result.CANCELED, f"canceled during the execution of step {index}"
+        return (
+            Rearrange.Result.EXECUTION_FAILED,
+            f"step {index}: execution failed ({outcome.error_code}): {outcome.error_string}",
+        )
+
     async def _execute(self, goal_handle) -> Rearrange.Result:
         goal = goal_handle.request
-        if goal.mode == Rearrange.Goal.EXECUTE:
+        executing = goal.mode == Rearrange.Goal.EXECUTE
+        if goal.mode not in (Rearrange.Goal.PLAN_ONLY, Rearrange.Goal.EXECUTE):
             return self._result(
                 goal_handle,
                 Rearrange.Result.INVALID_GOAL,
-                "mode EXECUTE needs the UR driver shim, which is not in this build; use PLAN_ONLY",
+                f"unknown mode {goal.mode} (PLAN_ONLY=0, EXECUTE=1)",
+            )
+        if executing and goal.start.objects:
+            return self._result(
+                goal_handle,
+                Rearrange.Result.INVALID_GOAL,
+                "EXECUTE observes the start on /sdar/objects: leave start empty",
             )
         start = goal.start
         if not start.objects:
-            deadline = time.monotonic() + self.observe_timeout
-            while self.latest_objects is None:
-                if time.monotonic() > deadline:
-                    return self._result(
-                        goal_handle,
-                        Rearrange.Result.OBSERVATION_FAILED,
-                        f"no arrangement on /sdar/objects within "
-                        f"{self.observe_timeout:.0f} s and no start given",
-                    )
-                await self._sleep(0.1)
-            start = self.latest_objects
+            start = await self._observe(None)
+            if start is None:
+                return self._result(
+                    goal_handle,
+                    Rearrange.Result.OBSERVATION_FAILED,
+                    f"no arrangement on /sdar/objects within "
+                    f"{self.observe_timeout:.0f} s and no start given",
+                )
         try:
             objects, current, target = problem_from_msgs(start, goal.goal)
             check_objects(objects.values(), self.limits)
-            check_arrangement(objects, current, self.limits, name="start")
             check_arrangement(objects, target, self.limits, name="goal")
+            if executing:  # drift within the tolerance at the goal counts as there
+                current = reconcile(
+                    current,
+                    current,
+                    target,
+                    position_tol=self.exec_pos_tol,
+                    angle_tol=self.exec_angle_tol,
+                ).poses
+            check_arrangement(objects, current, self.limits, name="start")
         except (ValueError, InfeasibleError) as err:
             return self._result(goal_handle, Rearrange.Result.INVALID_GOAL, str(err))
         bounds = compute_bounds(
@@ -174,7 +314,9 @@ class RearrangeAction:
         )
         q = list(self.home)
         steps, plan_times = [], []
-        ik = motion = 0.0
+        ik = motion = executed = 0.0
+        replans: list[str] = []
+        final_seen = current
         max_steps = goal.max_steps or self.max_steps
         t_all = time.perf_counter()
         status, message = Rearrange.Result.STEP_LIMIT, f"no solution within {max_steps} steps"
@@ -182,6 +324,13 @@ class RearrangeAction:
             if goal_handle.is_cancel_requested:
                 status, message = Rearrange.Result.CANCELED, f"canceled before step {index}"
                 break
+            if executing:
+                measured = await self._measured_q()
+                if measured is None:
+                    status = Rearrange.Result.OBSERVATION_FAILED
+                    message = f"step {index}: no /joint_states for {self.joint_names}"
+                    break
+                q = measured
             task_plan = plan_next_step(
                 objects, current, target, CoreArmState(), CoreArmState(), self.options
             )
@@ -221,9 +370,57 @@ class RearrangeAction:
             ik += response.ik_time_s
             motion += response.motion_time_s
             plan_times.append(response.plan_time_s)
-            steps.append(step_from_motion(index, response.motion, response.plan_time_s))
-            _, current = arrangement_from_msg(response.arrangement_after, name="arrangement_after")
-            q = list(response.motion.trajectory.points[-1].positions)
+            step = step_from_motion(index, response.motion, response.plan_time_s)
+            _, planned = arrangement_from_msg(response.arrangement_after, name="arrangement_after")
+            if not executing:
+                steps.append(step)
+                current = planned
+                q = list(response.motion.trajectory.points[-1].positions)
+                continue
+            feedback.phase = Rearrange.Feedback.EXECUTING
+            feedback.message = f"executing {step.mode} step"
+            goal_handle.publish_feedback(feedback)
+            t_exec = time.perf_counter()
+            status, message = await self._run_motion(goal_handle, response.motion, index)
+            executed += time.perf_counter() - t_exec
+            step.extra["execution"] = {"wall_time_s": round(time.perf_counter() - t_exec, 3)}
+            steps.append(step)
+            if status != Rearrange.Result.SUCCEEDED:
+                break
+            feedback.phase = Rearrange.Feedback.OBSERVING
+            feedback.message = "observing the table"
+            goal_handle.publish_feedback(feedback)
+            seen = await self._observe(self.joint_stamp + self.observe_settle)
+            if seen is None:
+                status = Rearrange.Result.OBSERVATION_FAILED
+                message = f"after step {index}: no arrangement on /sdar/objects"
+                break
+            try:
+                _, observed = arrangement_from_msg(seen, name="observed")
+                found = reconcile(
+                    planned,
+                    observed,
+                    target,
+                    position_tol=self.exec_pos_tol,
+                    angle_tol=self.exec_angle_tol,
+                )
+                check_arrangement(objects, found.poses, self.limits, name="observed")
+                final_seen = observed
+            except (ValueError, InfeasibleError) as err:
+                status = Rearrange.Result.OBSERVATION_FAILED
+                message = f"after step {index}: {err}"
+                break
+            step.extra["execution"]["observed_error_mm"] = {
+                str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
+            }
+            if found.moved:
+                note = f"after step {index}: " + "; ".join(found.moved.values())
+                replans.append(note)
+                step.extra["execution"]["replanned"] = list(found.moved.values())
+                self.node.get_logger().warning(f"{note}: re-planning from the table")
+            current = found.poses
+        else:
+            status, message = Rearrange.Result.STEP_LIMIT, f"no solution within {max_steps} steps"
         metrics = {
             "actions": sum(len(s.moves) for s in steps),
             "action_lower_bound": bounds.action_lower_bound,
@@ -234,6 +431,8 @@ class RearrangeAction:
             "plan_time_s": time.perf_counter() - t_all,
             "ik_time_s": ik,
             "motion_time_s": motion,
+            "execution_time_s": executed,
+            "replanned": replans,
             "step_plan_times_s": plan_times,
             "modes": {
                 m: sum(s.mode == m for s in steps)
@@ -270,6 +469,7 @@ class RearrangeAction:
         result_metrics.plan_time_s = float(metrics["plan_time_s"])
         result_metrics.ik_time_s = float(ik)
         result_metrics.motion_time_s = float(motion)
+        result_metrics.execution_time_s = float(executed)
         result_metrics.synchronous_steps = metrics["modes"]["synchronous"]
         result_metrics.untangled_steps = metrics["modes"]["untangled"]
         result_metrics.sequential_steps = metrics["modes"]["sequential"]
@@ -279,5 +479,5 @@ class RearrangeAction:
             message,
             metrics=result_metrics,
             plan_file=str(path),
-            final_arrangement=arrangement_to_msg(objects, current),
+            final_arrangement=arrangement_to_msg(objects, final_seen if executing else current),
         )

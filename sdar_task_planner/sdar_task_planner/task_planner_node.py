@@ -21,7 +21,7 @@ from .conversions import (
     task_plan_to_msg,
 )
 from .feasibility import InfeasibleError, check_arrangement, check_objects
-from .rearrange_action import RearrangeAction
+from .rearrange_action import ExecutionParams, RearrangeAction
 from .sdar_t import TaskPlannerOptions, plan_next_step
 from .tabletop import TabletopLimits, load_cell_yaml, load_limits
 
@@ -39,6 +39,7 @@ class TaskPlannerNodeParams:
     service_timeout: float
     observe_timeout: float
     max_steps: int
+    execution: ExecutionParams
 
 
 def declare_params(node: Node) -> TaskPlannerNodeParams:
@@ -101,6 +102,37 @@ def declare_params(node: Node) -> TaskPlannerNodeParams:
             )
         ),
         max_steps=int(declare("max_steps", 200, "Step limit of one Rearrange goal.")),
+        execution=ExecutionParams(
+            position_tolerance=float(
+                declare(
+                    "execution_position_tolerance",
+                    ExecutionParams.position_tolerance,
+                    "EXECUTE: observed drift [m] within which an object is where the plan "
+                    "put it; beyond, the step is re-planned from the table.",
+                )
+            ),
+            angle_tolerance=float(
+                declare(
+                    "execution_angle_tolerance",
+                    ExecutionParams.angle_tolerance,
+                    "EXECUTE: the same for yaw [rad].",
+                )
+            ),
+            silence_timeout=float(
+                declare(
+                    "execution_silence_timeout",
+                    ExecutionParams.silence_timeout,
+                    "EXECUTE: longest time [s] without feedback from /sdar/execute_motion.",
+                )
+            ),
+            observe_settle=float(
+                declare(
+                    "observe_settle",
+                    ExecutionParams.observe_settle,
+                    "EXECUTE: an observation must be stamped this long [s] after the arms stopped.",
+                )
+            ),
+        ),
     )
 
 
@@ -132,6 +164,7 @@ class TaskPlannerNode(Node):
             service_timeout=self.params.service_timeout,
             observe_timeout=self.params.observe_timeout,
             max_steps=self.params.max_steps,
+            execution=self.params.execution,
         )
         self.get_logger().info(
             f"SDAR-T ready on /sdar/plan_task and /sdar/rearrange (cell {cell_file})"

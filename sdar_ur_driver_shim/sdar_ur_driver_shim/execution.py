@@ -98,6 +98,35 @@ class ScaledClock:
         return self.elapsed
 
 
+class ClockRate:
+    """Driver-clock seconds per wall second, from recent (wall, stamp) pairs.
+
+    1 for a real robot; a simulation's real-time factor otherwise (1 when unknown or
+    paused, so lead times never shrink to nothing).
+    """
+
+    def __init__(self, window: float = 1.0) -> None:
+        self.window = window
+        self._samples: list[tuple[float, float]] = []
+
+    def add(self, wall: float, stamp: float) -> None:
+        """Record a measurement stamped ``stamp`` [s] received at ``wall`` [s]."""
+        if self._samples and stamp < self._samples[-1][1]:
+            self._samples.clear()  # the driver's clock restarted
+        self._samples.append((wall, stamp))
+        while len(self._samples) > 2 and wall - self._samples[0][0] > self.window:
+            self._samples.pop(0)
+
+    def rate(self) -> float:
+        """The current rate, clamped to [1, 100]."""
+        if len(self._samples) < 2:
+            return 1.0
+        (w0, s0), (w1, s1) = self._samples[0], self._samples[-1]
+        if w1 - w0 < 0.1:
+            return 1.0
+        return min(max((s1 - s0) / (w1 - w0), 1.0), 100.0)
+
+
 def finger_travel(opening: float, max_opening: float, joint_range: tuple[float, float]) -> float:
     """Finger joint position [m] (per pad, 0 = open) for an opening [m]."""
     return min(max(0.5 * (max_opening - opening), joint_range[0]), joint_range[1])

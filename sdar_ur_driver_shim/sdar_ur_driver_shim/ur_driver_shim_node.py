@@ -12,6 +12,7 @@ refused; on cancel, both arms stop with a short deceleration.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ import rclpy
 from builtin_interfaces.msg import Duration, Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -31,6 +32,7 @@ from sdar_interfaces.action import ExecuteDualArmMotion
 from sdar_interfaces.msg import GripperEvent
 
 from .execution import (
+    ClockRate,
     FingerWatch,
     ScaledClock,
     check_trajectory,
@@ -106,7 +108,13 @@ def declare_params(node: Node) -> ShimParams:
                 "Largest distance [rad] of the current state from the first point.",
             )
         ),
-        start_delay=float(declare("start_delay", 0.2, "Start stamp lead time [s].")),
+        start_delay=float(
+            declare(
+                "start_delay",
+                0.5,
+                "Lead of a trajectory's start stamp over the latest /joint_states [s, wall].",
+            )
+        ),
         period=float(declare("monitor_period", 0.02, "Monitoring period [s].")),
         max_opening=float(
             declare("gripper_max_opening", 0.085, "Gripper opening at finger position 0 [m].")
@@ -170,9 +178,16 @@ class UrDriverShimNode(Node):
         self.state: dict[str, tuple[float, float]] = {}
         self.have_state = False
         self.state_stamp = 0.0  # [s] header stamp of the latest /joint_states
+        self.clock_rate = ClockRate()  # driver seconds per wall second (1 on a robot)
         self.scaling = dict.fromkeys(self.arms, 1.0)
+        # One at a time and in order: concurrent callbacks would mix positions and
+        # stamps of different measurements.
         self.create_subscription(
-            JointState, "/joint_states", self._on_joints, 10, callback_group=group
+            JointState,
+            "/joint_states",
+            self._on_joints,
+            10,
+            callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.jtc, self.grippers = {}, {}
         for arm, p in self.arms.items():
@@ -201,13 +216,22 @@ class UrDriverShimNode(Node):
         self.get_logger().info(f"driver shim ready on /sdar/execute_motion for {self.arms}")
 
     def _on_joints(self, msg: JointState) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp < self.state_stamp - 1.0:
+            self.get_logger().warning(
+                f"/joint_states went back {self.state_stamp - stamp:.1f} s (driver or "
+                "simulation restarted): following the new time base"
+            )
+        elif stamp < self.state_stamp:
+            return  # an older measurement delivered late
         velocities = (
             list(msg.velocity) if len(msg.velocity) == len(msg.name) else [0.0] * len(msg.name)
         )
         for name, q, v in zip(msg.name, msg.position, velocities, strict=False):
             self.state[name] = (float(q), float(v))
         self.have_state = all(j in self.state for j in self.all_joints)
-        self.state_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.state_stamp = stamp
+        self.clock_rate.add(time.monotonic(), stamp)
 
     def _q(self) -> np.ndarray:
         return np.array([self.state[j][0] for j in self.all_joints])
@@ -434,7 +458,9 @@ class UrDriverShimNode(Node):
         """
         p = self.params
         traj = segment.motion
-        start = self.state_stamp + p.start_delay
+        # The lead is wall time: a simulation running faster than real time shortens
+        # it in its own seconds, and the messages still need their milliseconds.
+        start = self.state_stamp + p.start_delay * self.clock_rate.rate()
         for arm, (joints, q, qd) in zip(
             self.arms, split(traj, list(self.joints.values())), strict=True
         ):

@@ -106,3 +106,15 @@ def test_finger_watch_waits_for_the_finger_to_move_then_stop():
     assert watch.update(1.45, 0.0201)
     # Reaching the command settles at once.
     assert FingerWatch(0.0, 0.02, window=0.2, motion=0.0005).update(0.0, 0.0002)
+
+
+def test_clock_rate_measures_a_fast_simulation_and_defaults_to_one():
+    from sdar_ur_driver_shim.execution import ClockRate
+
+    rate = ClockRate()
+    assert rate.rate() == 1.0
+    for k in range(50):
+        rate.add(0.02 * k, 0.06 * k)  # three simulated seconds per wall second
+    assert rate.rate() == pytest.approx(3.0)
+    rate.add(1.2, 0.0)  # the simulation was reset: start over
+    assert rate.rate() == 1.0

@@ -1,0 +1,108 @@
+"""End to end: Rearrange EXECUTE with every node as its own process and the sim bridge.
+
+sim_bridge_node (MuJoCo, UR-driver topics) + ur_driver_shim_node + motion_planner_node
++ task_planner_node; one Rearrange goal; final object poses read back from the
+simulation on /sdar/objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from harness import NODE_START_TIMEOUT, run_action, spin_while
+from helpers import REPO
+
+from sdar_interfaces.action import Rearrange
+from sdar_interfaces.msg import Arrangement
+
+pytestmark = pytest.mark.system
+
+POSITION_TOL = 0.01  # [m] the task planner's default execution tolerance
+ANGLE_TOL = 0.05  # [rad]
+
+
+def _instance(category: str, n: int, seed: int, tmp_path):
+    from sdar_motion_planner.cell import load_cell
+    from sdar_task_planner.generators import generate
+    from sdar_task_planner.instance_io import save_instance
+
+    cell = load_cell(REPO / "config" / "cell.yaml")
+    inst = generate(category, n, seed, cell.tabletop)
+    path = tmp_path / f"{inst.name}.yaml"
+    save_instance(inst, path)
+    return inst, path
+
+
+def _start_cell(launch, instance_file, *, real_time_factor=1.5):
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(instance_file),
+        real_time_factor=real_time_factor,
+    )
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    planner = launch("sdar_motion_planner", "motion_planner_node")
+    tasks = launch("sdar_task_planner", "task_planner_node", use_sim_time=True)
+    return planner, tasks
+
+
+def _observer(client_node):
+    seen: dict = {}
+    client_node.create_subscription(
+        Arrangement, "/sdar/objects", lambda m: seen.__setitem__("latest", m), 10
+    )
+    assert spin_while(client_node, lambda: "latest" not in seen, NODE_START_TIMEOUT)
+    return seen
+
+
+def _goal(inst, tmp_path, **fields):
+    from sdar_task_planner.conversions import arrangement_to_msg
+
+    return Rearrange.Goal(
+        goal=arrangement_to_msg(inst.objects, inst.goal),
+        mode=Rearrange.Goal.EXECUTE,
+        allow_fallbacks=True,
+        plan_file=str(tmp_path / "executed.json"),
+        **fields,
+    )
+
+
+def _assert_at_goal(inst, arrangement):
+    seen = {o.id: o.pose for o in arrangement.objects}
+    assert set(seen) == set(inst.goal)
+    for oid, target in inst.goal.items():
+        pose = seen[oid]
+        dist = math.hypot(pose.x - target.x, pose.y - target.y)
+        angle = abs((pose.theta - target.theta + math.pi) % (2 * math.pi) - math.pi)
+        assert dist < POSITION_TOL, f"object {oid} is {dist * 1000:.1f} mm from its goal"
+        assert angle < ANGLE_TOL, f"object {oid} is {math.degrees(angle):.1f} deg off"
+
+
+@pytest.mark.parametrize(("category", "n", "seed"), [("S", 4, 1), ("D", 4, 1), ("M", 6, 1)])
+def test_rearrange_executes_in_simulation(category, n, seed, launch, client_node, tmp_path):
+    import json
+
+    inst, path = _instance(category, n, seed, tmp_path)
+    _start_cell(launch, path)
+    seen = _observer(client_node)
+    phases = []
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        _goal(inst, tmp_path),
+        timeout=600.0,
+        feedback=lambda f: phases.append(f.feedback.phase),
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    assert Rearrange.Feedback.EXECUTING in phases and Rearrange.Feedback.OBSERVING in phases
+    assert result.metrics.execution_time_s > 0
+    assert result.metrics.actions >= result.metrics.action_lower_bound
+    spin_while(client_node, lambda: True, 1.0)  # a fresh observation after everything settled
+    _assert_at_goal(inst, seen["latest"])
+    _assert_at_goal(inst, result.final_arrangement)
+    plan = json.loads((tmp_path / "executed.json").read_text())
+    assert plan["format"] == "sdar-plan/1" and plan["success"] is True
+    assert len(plan["steps"]) == result.metrics.steps
+    assert all("execution" in step for step in plan["steps"])
