@@ -106,3 +106,111 @@ def test_rearrange_executes_in_simulation(category, n, seed, launch, client_node
     assert plan["format"] == "sdar-plan/1" and plan["success"] is True
     assert len(plan["steps"]) == result.metrics.steps
     assert all("execution" in step for step in plan["steps"])
+
+
+def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_node, tmp_path):
+    """Bad goals are refused with messages; a planner killed mid-run fails the goal, no hang.
+
+    After a restart of the motion planner, a new goal finishes the job from the table.
+    """
+    import time
+
+    from harness import spin_until
+    from rclpy.action import ActionClient
+
+    from sdar_interfaces.srv import PlanMotion
+
+    inst, path = _instance("S", 4, 1, tmp_path)
+    launch("sdar_sim_bridge", "sim_bridge_node", instance_file=str(path), real_time_factor=1.5)
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    planner = launch("sdar_motion_planner", "motion_planner_node")
+    launch("sdar_task_planner", "task_planner_node", use_sim_time=True, service_timeout=5.0)
+    seen = _observer(client_node)
+
+    unknown = _goal(inst, tmp_path)
+    unknown.goal.objects[0].id = 99
+    overlapping = _goal(inst, tmp_path)
+    overlapping.goal.objects[1].pose = overlapping.goal.objects[0].pose
+    with_start = _goal(inst, tmp_path)
+    with_start.start = seen["latest"]
+    for bad, expected in (
+        (unknown, "99"),
+        (overlapping, "overlap"),
+        (with_start, "leave start empty"),
+    ):
+        result = run_action(client_node, Rearrange, "/sdar/rearrange", bad, timeout=60.0)
+        assert result.status == Rearrange.Result.INVALID_GOAL
+        assert expected in result.message, result.message
+
+    client = ActionClient(client_node, Rearrange, "/sdar/rearrange")
+    try:
+        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
+        phases = []
+        handle = spin_until(
+            client_node,
+            client.send_goal_async(
+                _goal(inst, tmp_path), feedback_callback=lambda f: phases.append(f.feedback)
+            ),
+            30.0,
+        )
+        assert handle.accepted
+        executing = Rearrange.Feedback.EXECUTING
+        assert spin_while(client_node, lambda: not any(f.phase == executing for f in phases), 120)
+        planner.kill()
+        t0 = time.monotonic()
+        result = spin_until(client_node, handle.get_result_async(), 120.0).result
+    finally:
+        client.destroy()
+    assert result.status == Rearrange.Result.SERVICE_UNAVAILABLE, result.message
+    assert "motion_planner_node" in result.message
+    assert time.monotonic() - t0 < 60.0
+    assert result.metrics.steps == 1  # the step under way was executed to its end
+
+    launch("sdar_motion_planner", "motion_planner_node")
+    probe = client_node.create_client(PlanMotion, "/sdar/plan_motion")
+    assert probe.wait_for_service(timeout_sec=NODE_START_TIMEOUT)
+    client_node.destroy_client(probe)
+    result = run_action(
+        client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path), timeout=600.0
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    spin_while(client_node, lambda: True, 1.0)
+    _assert_at_goal(inst, seen["latest"])
+
+
+def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
+    import numpy as np
+    from harness import spin_until
+    from rclpy.action import ActionClient
+    from sensor_msgs.msg import JointState
+
+    inst, path = _instance("S", 4, 1, tmp_path)
+    _start_cell(launch, path)
+    _observer(client_node)
+    joints: dict = {}
+    client_node.create_subscription(
+        JointState, "/joint_states", lambda m: joints.__setitem__("latest", m), 10
+    )
+    client = ActionClient(client_node, Rearrange, "/sdar/rearrange")
+    try:
+        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
+        progress = []
+        handle = spin_until(
+            client_node,
+            client.send_goal_async(
+                _goal(inst, tmp_path), feedback_callback=lambda f: progress.append(f.feedback)
+            ),
+            30.0,
+        )
+        executing = Rearrange.Feedback.EXECUTING
+        assert spin_while(client_node, lambda: not any(f.phase == executing for f in progress), 120)
+        spin_while(client_node, lambda: True, 1.0)  # well into the motion
+        spin_until(client_node, handle.cancel_goal_async(), 30.0)
+        result = spin_until(client_node, handle.get_result_async(), 60.0).result
+    finally:
+        client.destroy()
+    assert result.status == Rearrange.Result.CANCELED, result.message
+    assert "during the execution of step 0" in result.message
+    spin_while(client_node, lambda: True, 1.5)
+    speed = np.abs(np.array(joints["latest"].velocity[:12]))
+    assert speed.max() < 0.05, speed
