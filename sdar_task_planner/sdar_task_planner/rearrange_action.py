@@ -314,7 +314,7 @@ class RearrangeAction:
         )
         q = list(self.home)
         steps, plan_times = [], []
-        ik = motion = executed = 0.0
+        ik = motion = executed = planning = 0.0
         replans: list[str] = []
         final_seen = current
         max_steps = goal.max_steps or self.max_steps
@@ -331,6 +331,7 @@ class RearrangeAction:
                     message = f"step {index}: no /joint_states for {self.joint_names}"
                     break
                 q = measured
+            t_plan = time.perf_counter()
             task_plan = plan_next_step(
                 objects, current, target, CoreArmState(), CoreArmState(), self.options
             )
@@ -356,6 +357,7 @@ class RearrangeAction:
                 allow_fallbacks=goal.allow_fallbacks,
             )
             response = await self._call(request)
+            planning += time.perf_counter() - t_plan
             if response is None:
                 status = Rearrange.Result.SERVICE_UNAVAILABLE
                 message = (
@@ -428,7 +430,8 @@ class RearrangeAction:
             "steps": len(steps),
             "step_lower_bound": bounds.step_lower_bound,
             "makespan_s": sum(s.extra["trajectory"]["t"][-1] for s in steps),
-            "plan_time_s": time.perf_counter() - t_all,
+            "plan_time_s": planning,  # task + motion planning, waiting on neither execution
+            "wall_time_s": time.perf_counter() - t_all,
             "ik_time_s": ik,
             "motion_time_s": motion,
             "execution_time_s": executed,
