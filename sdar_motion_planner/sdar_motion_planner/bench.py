@@ -217,14 +217,30 @@ def _timed(fn) -> float:
 def run_bench(args: argparse.Namespace) -> int:
     """Dispatch ``sdar bench`` options."""
     limits = load_limits(args.cell)
+    workers = args.workers or 2
+    if args.suite:
+        from .evaluation import run_suite
+
+        doc = run_suite(args.suite, args.out, cell_file=args.cell, workers=args.workers)
+        s = doc["summary"]
+        print(f"wrote {args.out}/results.json, report.md and plots ({doc['wall_time_s']} s)")
+        for method, rate in s["success_rate"].items():
+            print(f"{doc['methods'][method]}: success {100 * rate:.0f} %")
+        red = s["execution_time_reduction_vs_baseline_sdar_m"]
+        if red:
+            print(
+                f"execution time vs baseline TP + SDAR-M: {100 * red['mean']:.0f} % shorter "
+                f"({red['cases']} cases)"
+            )
+        return 0
     if args.micro:
         out = micro_bench(args.cell)
     elif args.motion:
-        out = motion_bench(args.cell, args.seeds, args.workers)
+        out = motion_bench(args.cell, args.seeds, workers)
     elif args.task:
         out = task_bench(limits, args.seeds)
     else:
-        raise ValueError("choose a benchmark: --micro, --task or --motion")
+        raise ValueError("choose a benchmark: --micro, --task, --motion or --suite NAME")
     if args.json:
         print(json.dumps(out, indent=2))
     else:

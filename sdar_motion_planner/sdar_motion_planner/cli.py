@@ -199,7 +199,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="SDAR-M on R/S/D/M x 6-16 objects, every plan validated (success, step times)",
     )
-    bench.add_argument("--workers", type=int, default=2, help="parallel processes")
+    bench.add_argument(
+        "--suite",
+        choices=("quick", "paper", "scale"),
+        help="the paper's study: SDAR, SDAR-T + plain MP, baseline TP + plain MP, "
+        "baseline TP + SDAR-M; writes results.json, report.md and plots to --out",
+    )
+    bench.add_argument("--out", type=Path, default=Path("out/bench"), help="--suite output")
+    bench.add_argument(
+        "--workers", type=int, default=None, help="parallel processes (default: all cores)"
+    )
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.add_argument("--seeds", type=int, default=10)
     bench.set_defaults(func=_cmd_bench)

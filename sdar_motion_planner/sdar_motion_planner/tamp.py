@@ -13,7 +13,7 @@ from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.bounds import compute_bounds
 from sdar_task_planner.dependency_graph import build_dependency_graph
 from sdar_task_planner.plan_format import Move, PlanStep, plan_document
-from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
+from sdar_task_planner.sdar_t import ArmState, TaskPlan, TaskPlannerOptions, plan_next_step
 
 from .cell import Cell
 from .sdar_m import Mode, MotionOptions, MotionPlanner, StepResult, StepStatus
@@ -94,8 +94,13 @@ def plan_instance(
     seed: int = 0,
     progress: Callable[[PlanStep], None] | None = None,
     max_steps: int | None = None,
+    next_step: Callable[..., TaskPlan] | None = None,
 ) -> TampResult:
-    """Plan an instance end to end; the arms start at home."""
+    """Plan an instance end to end; the arms start at home.
+
+    ``next_step(objects, current, goal, task_options)`` is the task planner; default
+    SDAR-T (the evaluation passes the baseline task planner here).
+    """
     task_options = task_options or TaskPlannerOptions(margin=cell.tabletop.clearance)
     planner = MotionPlanner(cell, instance.objects, motion_options, np.random.default_rng(seed))
     objects, goal = instance.objects, instance.goal
@@ -130,7 +135,10 @@ def plan_instance(
         return TampResult(success, status, message, steps, metrics, times, current)
 
     for index in range(max_steps):
-        task_plan = plan_next_step(objects, current, goal, ArmState(), ArmState(), task_options)
+        if next_step is None:
+            task_plan = plan_next_step(objects, current, goal, ArmState(), ArmState(), task_options)
+        else:
+            task_plan = next_step(objects, current, goal, task_options)
         if task_plan.done:
             return finish(True, "SUCCEEDED", "")
         result = planner.plan_step(task_plan, current, goal, q)

@@ -1,0 +1,440 @@
+"""``sdar bench --suite``: the paper's study (§V) with baselines, a report and plots.
+
+Methods, each run on the same instances in the same run:
+
+- ``sdar``: SDAR-T + SDAR-M with its fallbacks (the full method);
+- ``sdar_t_plain``: SDAR-T + SDAR-M with the fallbacks off — plain synchronous motion
+  generation only (the paper's "SDAR-T + cuRobo");
+- ``baseline_plain``: the baseline task planner (an optimal single-arm plan, MFVS
+  buffers, split across the two arms; :mod:`sdar_task_planner.baseline`) + plain
+  motion generation (the paper's "Baseline TP + cuRobo");
+- ``baseline_sdar_m``: the baseline task planner + SDAR-M (the paper's "Baseline TP +
+  SDAR-M": same motion planner, so the difference is the task planner's).
+
+Every successful plan is checked by the independent plan checker (``sdar validate``);
+a plan that fails it counts as a failure. Execution time is the plan's makespan
+(summed trajectory durations, gripper dwells included).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+METHODS: dict[str, dict[str, Any]] = {
+    "sdar": {"task": "sdar_t", "fallbacks": True, "label": "SDAR"},
+    "sdar_t_plain": {"task": "sdar_t", "fallbacks": False, "label": "SDAR-T + plain MP"},
+    "baseline_plain": {"task": "baseline", "fallbacks": False, "label": "Baseline TP + plain MP"},
+    "baseline_sdar_m": {"task": "baseline", "fallbacks": True, "label": "Baseline TP + SDAR-M"},
+}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One instance of a suite: category, object count, seed."""
+
+    category: str
+    n: int
+    seed: int
+
+    @property
+    def name(self) -> str:
+        """``R10-s0`` style name."""
+        return f"{self.category}{self.n}-s{self.seed}"
+
+
+def suite_cases(name: str) -> list[Case]:
+    """The instances of a suite.
+
+    ``quick`` (about a minute on two cores), ``paper`` (the paper's four categories: R, S
+    and D at several sizes, M with 12 objects), ``scale`` (mixed and random up to 40).
+    """
+    if name == "quick":
+        return [Case(c, n, 0) for c in "RSDM" for n in (6, 8, 12)]
+    if name == "paper":
+        cases = [Case("R", n, 0) for n in (6, 10, 14)]
+        cases += [Case("S", n, 0) for n in (4, 7, 10)]
+        cases += [Case("D", n, 0) for n in (7, 10, 14)]
+        cases += [Case("M", 12, s) for s in range(4)]
+        return cases
+    if name == "scale":
+        return [Case(c, n, 0) for c in "MR" for n in (20, 30, 40)]
+    raise ValueError(f"unknown suite {name!r}: expected quick, paper or scale")
+
+
+def run_case(args: tuple[str, Case, str]) -> dict[str, Any]:
+    """Plan one instance with one method and check the plan (a worker process)."""
+    from sdar_task_planner.baseline import baseline_next_step
+    from sdar_task_planner.generators import generate
+
+    from .cell import load_cell
+    from .sdar_m import MotionOptions
+    from .tamp import plan_instance
+    from .validate import PlanViolation, validate_plan
+
+    cell_file, case, method = args
+    spec = METHODS[method]
+    cell = load_cell(cell_file)
+    instance = generate(case.category, case.n, case.seed, cell.tabletop)
+    t0 = time.perf_counter()
+    result = plan_instance(
+        instance,
+        cell,
+        motion_options=MotionOptions(allow_fallbacks=spec["fallbacks"]),
+        seed=case.seed,
+        next_step=baseline_next_step if spec["task"] == "baseline" else None,
+    )
+    wall = time.perf_counter() - t0
+    valid, outcome = False, "not checked (planning failed)"
+    if result.success:
+        try:
+            validate_plan(instance, json.loads(json.dumps(result.document(instance, cell))), cell)
+            valid, outcome = True, "valid"
+        except PlanViolation as err:
+            outcome = f"invalid: {err}"
+    m = result.metrics
+    return {
+        "case": case.name,
+        "category": case.category,
+        "n": case.n,
+        "seed": case.seed,
+        "method": method,
+        "success": bool(result.success and valid),
+        "status": result.status,
+        "message": result.message,
+        "actions": m["actions"],
+        "action_lower_bound": m["action_lower_bound"],
+        "single_arm_actions": m["single_arm_actions"],
+        "buffer_actions": m["buffer_actions"],
+        "steps": m["steps"],
+        "step_lower_bound": m["step_lower_bound"],
+        "makespan_s": m["makespan_s"],
+        "plan_time_s": round(wall, 4),
+        "step_plan_times_s": m["step_plan_times_s"],
+        "ik_time_s": m["ik_time_s"],
+        "motion_time_s": m["motion_time_s"],
+        "modes": m["modes"],
+        "validate": outcome,
+    }
+
+
+def _progress(done: int, total: int, t0: float, last: str) -> None:
+    width = 30
+    filled = round(width * done / max(total, 1))
+    elapsed = time.monotonic() - t0
+    eta = elapsed / done * (total - done) if done else 0.0
+    bar = "#" * filled + "-" * (width - filled)
+    sys.stderr.write(
+        f"\r[{bar}] {done}/{total} {elapsed:5.0f} s elapsed, ~{eta:4.0f} s left  {last:<40}"
+    )
+    sys.stderr.flush()
+
+
+def run_suite(
+    name: str,
+    out_dir: Path,
+    *,
+    cell_file: str | Path,
+    workers: int | None = None,
+    methods: Sequence[str] = tuple(METHODS),
+    cases: Sequence[Case] | None = None,
+) -> dict[str, Any]:
+    """Run a suite in parallel processes; writes results.json, report.md and plots."""
+    cases = list(cases) if cases is not None else suite_cases(name)
+    workers = workers or max(1, (os.cpu_count() or 1))
+    jobs = [(str(cell_file), c, m) for c in cases for m in methods]
+    rows: list[dict[str, Any]] = []
+    t0 = time.monotonic()
+    _progress(0, len(jobs), t0, "")
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_case, job): job for job in jobs}
+        for future in as_completed(futures):
+            row = future.result()
+            rows.append(row)
+            mark = "ok" if row["success"] else "FAIL"
+            _progress(len(rows), len(jobs), t0, f"{row['case']} {row['method']} {mark}")
+    sys.stderr.write("\n")
+    order = {m: k for k, m in enumerate(methods)}
+    rows.sort(key=lambda r: (r["category"], r["n"], r["seed"], order[r["method"]]))
+    summary = summarise(rows, methods)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "format": "sdar-bench/1",
+        "suite": name,
+        "workers": workers,
+        "wall_time_s": round(time.monotonic() - t0, 1),
+        "methods": {m: METHODS[m]["label"] for m in methods},
+        "summary": summary,
+        "results": rows,
+    }
+    (out_dir / "results.json").write_text(json.dumps(doc, indent=2) + "\n")
+    plots = make_plots(rows, methods, out_dir)
+    (out_dir / "report.md").write_text(report(doc, plots))
+    return doc
+
+
+def _median_p95(values: Sequence[float]) -> dict[str, float | None]:
+    if not values:
+        return {"median": None, "p95": None}
+    return {
+        "median": round(statistics.median(values), 4),
+        "p95": round(float(np.percentile(values, 95)), 4),
+    }
+
+
+def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
+    """Success rates, action ratios, execution-time reductions, planning times."""
+    by = {(r["case"], r["method"]): r for r in rows}
+    cases = sorted({r["case"] for r in rows})
+    out: dict[str, Any] = {"success_rate": {}, "step_plan_time_s": {}, "validated": {}}
+    for m in methods:
+        mine = [r for r in rows if r["method"] == m]
+        out["success_rate"][m] = round(sum(r["success"] for r in mine) / max(1, len(mine)), 4)
+        out["validated"][m] = sum(r["validate"] == "valid" for r in mine)
+        out["step_plan_time_s"][m] = _median_p95(
+            [t for r in mine if r["success"] for t in r["step_plan_times_s"]]
+        )
+    # Actions, baseline over SDAR, per category (both successful).
+    ratios: dict[str, list[float]] = {}
+    for c in cases:
+        s, b = by.get((c, "sdar")), by.get((c, "baseline_sdar_m"))
+        if s and b and s["success"] and b["success"] and s["actions"]:
+            ratios.setdefault(s["category"], []).append(b["actions"] / s["actions"])
+    out["actions_ratio_baseline_over_sdar"] = {
+        k: {"mean": round(statistics.mean(v), 3), "min": round(min(v), 3), "cases": len(v)}
+        for k, v in sorted(ratios.items())
+    }
+    # Execution time against SDAR: the same motion planner with the baseline task planner.
+    reductions, exec_ratios = [], {m: [] for m in methods if m != "sdar"}
+    for c in cases:
+        s = by.get((c, "sdar"))
+        if not (s and s["success"]):
+            continue
+        for m, ratio_list in exec_ratios.items():
+            o = by.get((c, m))
+            if o and o["success"] and s["makespan_s"]:
+                ratio_list.append(o["makespan_s"] / s["makespan_s"])
+        b = by.get((c, "baseline_sdar_m"))
+        if b and b["success"] and b["makespan_s"]:
+            reductions.append(1.0 - s["makespan_s"] / b["makespan_s"])
+    out["execution_time_ratio_over_sdar"] = {
+        m: {"mean": round(statistics.mean(v), 3), "cases": len(v)} if v else None
+        for m, v in exec_ratios.items()
+    }
+    out["execution_time_reduction_vs_baseline_sdar_m"] = (
+        {
+            "mean": round(statistics.mean(reductions), 4),
+            "min": round(min(reductions), 4),
+            "max": round(max(reductions), 4),
+            "cases": len(reductions),
+        }
+        if reductions
+        else None
+    )
+    return out
+
+
+def make_plots(rows: Sequence[dict[str, Any]], methods: Sequence[str], out: Path) -> list[str]:
+    """The paper's figures as PNGs; returns their file names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [METHODS[m]["label"] for m in methods]
+    cases = sorted({r["case"] for r in rows}, key=lambda c: (c[0], int(c[1:].split("-")[0]), c))
+    by = {(r["case"], r["method"]): r for r in rows}
+    files = []
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    rates = [
+        100 * np.mean([r["success"] for r in rows if r["method"] == m] or [0]) for m in methods
+    ]
+    ax.bar(labels, rates, color="C0")
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(0, 105)
+    ax.set_title("Success rate (plan found and passes sdar validate)")
+    ax.tick_params(axis="x", labelrotation=15)
+    files.append(_save(fig, out / "success_rate.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    cats = sorted({r["category"] for r in rows})
+    data = []
+    for cat in cats:
+        vals = []
+        for c in cases:
+            s, b = by.get((c, "sdar")), by.get((c, "baseline_sdar_m"))
+            if s and b and s["category"] == cat and s["success"] and b["success"]:
+                vals.append(b["actions"] / max(1, s["actions"]))
+        data.append(vals or [np.nan])
+    ax.boxplot(data, tick_labels=cats)
+    ax.axhline(1.0, color="r", ls="--", lw=1)
+    ax.set_ylabel("actions: baseline / SDAR")
+    ax.set_title("Action-count ratio by category (Fig. 7)")
+    files.append(_save(fig, out / "actions_ratio.png"))
+
+    fig, ax = plt.subplots(figsize=(max(7, 0.6 * len(cases)), 4))
+    width = 0.8 / len(methods)
+    x = np.arange(len(cases))
+    for k, m in enumerate(methods):
+        vals = [
+            by[(c, m)]["makespan_s"] if (c, m) in by and by[(c, m)]["success"] else 0.0
+            for c in cases
+        ]
+        ax.bar(x + k * width, vals, width, label=METHODS[m]["label"])
+    ax.set_xticks(x + 0.4 - width / 2, cases, rotation=60, fontsize=7)
+    ax.set_ylabel("execution time [s]")
+    ax.set_title("Execution time per case (Fig. 5; missing bar = failed)")
+    ax.legend(fontsize=7)
+    files.append(_save(fig, out / "execution_time.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    others = [m for m in methods if m != "sdar"]
+    data = []
+    for m in others:
+        vals = [
+            by[(c, m)]["makespan_s"] / by[(c, "sdar")]["makespan_s"]
+            for c in cases
+            if (c, m) in by
+            and (c, "sdar") in by
+            and by[(c, m)]["success"]
+            and by[(c, "sdar")]["success"]
+        ]
+        data.append(vals or [np.nan])
+    ax.boxplot(data, tick_labels=[METHODS[m]["label"] for m in others])
+    ax.axhline(1.0, color="r", ls="--", lw=1)
+    ax.set_ylabel("execution time / SDAR's")
+    ax.set_title("Execution-time ratios (Fig. 8)")
+    ax.tick_params(axis="x", labelrotation=10)
+    files.append(_save(fig, out / "execution_time_ratio.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ik = [sum(r["ik_time_s"] for r in rows if r["method"] == m) for m in methods]
+    motion = [sum(r["motion_time_s"] for r in rows if r["method"] == m) for m in methods]
+    total = [sum(r["plan_time_s"] for r in rows if r["method"] == m) for m in methods]
+    rest = [max(0.0, t - a - b) for t, a, b in zip(total, ik, motion, strict=True)]
+    ax.bar(labels, ik, label="batched IK (sub-task selection)")
+    ax.bar(labels, motion, bottom=ik, label="paths + timing")
+    ax.bar(
+        labels,
+        rest,
+        bottom=[a + b for a, b in zip(ik, motion, strict=True)],
+        label="task planning, grasps, checks",
+    )
+    ax.set_ylabel("planning time, summed over cases [s]")
+    ax.set_title("Planning-time breakdown")
+    ax.legend(fontsize=7)
+    ax.tick_params(axis="x", labelrotation=15)
+    files.append(_save(fig, out / "planning_time.png"))
+    return files
+
+
+def _save(fig, path: Path) -> str:
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path.name
+
+
+def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
+    """report.md: the tables and claims of the study, with the plots."""
+    s = doc["summary"]
+    methods = list(doc["methods"])
+    lines = [
+        f"# SDAR evaluation — suite `{doc['suite']}`",
+        "",
+        f"{len({r['case'] for r in doc['results']})} instances × {len(methods)} methods, "
+        f"{doc['workers']} worker processes, {doc['wall_time_s']} s wall. Every plan is "
+        "checked by `sdar validate`; a plan that fails it counts as a failure. Execution "
+        "time = the plan's makespan (summed trajectory durations, gripper dwells included).",
+        "",
+        "| method | success | validated plans | step planning time median / p95 [s] |",
+        "|---|---|---|---|",
+    ]
+    for m in methods:
+        t = s["step_plan_time_s"][m]
+        times = f"{t['median']} / {t['p95']}" if t["median"] is not None else "—"
+        lines.append(
+            f"| {doc['methods'][m]} | {100 * s['success_rate'][m]:.0f} % | "
+            f"{s['validated'][m]} | {times} |"
+        )
+    red = s["execution_time_reduction_vs_baseline_sdar_m"]
+    lines += ["", "## Claims", ""]
+    if red:
+        lines.append(
+            f"- Execution time, SDAR vs the baseline task planner with the same motion "
+            f"planner (SDAR-M): {100 * red['mean']:.0f} % shorter on average over "
+            f"{red['cases']} cases (range {100 * red['min']:.0f} % to {100 * red['max']:.0f} %; "
+            "the paper reports over 60 % against its baseline)."
+        )
+    for cat, v in s["actions_ratio_baseline_over_sdar"].items():
+        lines.append(
+            f"- Actions, baseline / SDAR, category {cat}: mean {v['mean']}, min {v['min']} "
+            f"({v['cases']} cases)."
+        )
+    for m, v in s["execution_time_ratio_over_sdar"].items():
+        if v:
+            lines.append(
+                f"- Execution time of {doc['methods'][m]} / SDAR: mean {v['mean']} "
+                f"({v['cases']} cases both solved)."
+            )
+    t = s["step_plan_time_s"]["sdar"]
+    if t["median"] is not None:
+        lines.append(
+            f"- SDAR planning time per dual-arm step: median {t['median']} s, p95 {t['p95']} s "
+            "(the paper: about 5.7 s with cuRobo on an RTX 4090)."
+        )
+    wins = [
+        r
+        for r in doc["results"]
+        if r["method"] == "baseline_sdar_m"
+        and r["success"]
+        and any(
+            o["case"] == r["case"]
+            and o["method"] == "sdar"
+            and o["success"]
+            and (o["actions"] > r["actions"] or o["makespan_s"] > r["makespan_s"])
+            for o in doc["results"]
+        )
+    ]
+    if wins:
+        lines.append(
+            "- Where the baseline wins (fewer actions or shorter execution than SDAR): "
+            + ", ".join(r["case"] for r in wins)
+            + "."
+        )
+    failures = [r for r in doc["results"] if not r["success"]]
+    lines += ["", "## Per case", ""]
+    lines += [
+        "| case | method | success | actions (LB) | steps (LB) | execution [s] | "
+        "planning [s] | modes | status |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in doc["results"]:
+        modes = ", ".join(f"{k[:4]} {v}" for k, v in r["modes"].items() if v)
+        lines.append(
+            f"| {r['case']} | {doc['methods'][r['method']]} | {'yes' if r['success'] else 'no'} "
+            f"| {r['actions']} ({r['action_lower_bound']}) | {r['steps']} "
+            f"({r['step_lower_bound']}) | {r['makespan_s']:.1f} | {r['plan_time_s']:.1f} | "
+            f"{modes} | {r['status']} |"
+        )
+    if failures:
+        lines += ["", "## Failures", ""]
+        lines += [
+            f"- {r['case']} {doc['methods'][r['method']]}: {r['status']} — "
+            f"{r['message'] or r['validate']}"
+            for r in failures
+        ]
+    lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots] + [""]
+    return "\n".join(lines)
