@@ -96,7 +96,7 @@ def declare_params(node: Node) -> SimBridgeParams:
         state_rate=float(
             declare(
                 "state_rate",
-                100.0,
+                500.0,
                 "Rate of /clock and /joint_states [Hz, sim]; at most the physics rate. "
                 "Physics and the trajectory controllers run every step regardless.",
             )
