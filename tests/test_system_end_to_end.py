@@ -20,6 +20,9 @@ pytestmark = pytest.mark.system
 
 POSITION_TOL = 0.01  # [m] the task planner's default execution tolerance
 ANGLE_TOL = 0.05  # [rad]
+# /joint_states and /clock [Hz, sim]: four Python nodes on two cores at 1.5x real time
+# keep up with 125 Hz; the monitoring runs at 50 Hz.
+STATE_RATE = 125.0
 
 
 def _instance(category: str, n: int, seed: int, tmp_path):
@@ -40,6 +43,7 @@ def _start_cell(launch, instance_file, *, real_time_factor=1.5):
         "sim_bridge_node",
         instance_file=str(instance_file),
         real_time_factor=real_time_factor,
+        state_rate=STATE_RATE,
     )
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     planner = launch("sdar_motion_planner", "motion_planner_node")
@@ -121,7 +125,13 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
     from sdar_interfaces.srv import PlanMotion
 
     inst, path = _instance("S", 4, 1, tmp_path)
-    launch("sdar_sim_bridge", "sim_bridge_node", instance_file=str(path), real_time_factor=1.5)
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(path),
+        real_time_factor=1.5,
+        state_rate=STATE_RATE,
+    )
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     planner = launch("sdar_motion_planner", "motion_planner_node")
     launch("sdar_task_planner", "task_planner_node", use_sim_time=True, service_timeout=5.0)

@@ -188,6 +188,7 @@ def main() -> int:
             env,
             instance_file=str(instance_file),
             real_time_factor=rtf,
+            state_rate=125.0,  # four Python nodes faster than real time: the shim needs 50 Hz
             render_dir=str(frames),
             render_rate=4.0,
             render_size=[480, 360],
