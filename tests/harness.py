@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -108,6 +109,30 @@ def run_action(node, action_type, name: str, goal, *, timeout: float, feedback=N
         )
         assert handle.accepted, f"{name} rejected the goal"
         return spin_until(node, handle.get_result_async(), timeout).result
+    finally:
+        client.destroy()
+
+
+@contextlib.contextmanager
+def action_goal(node, action_type, name: str, goal):
+    """Send an action goal and yield ``(handle, feedback)`` while it runs.
+
+    ``feedback`` is the list of feedback messages received so far; the client is
+    destroyed when the block ends.
+    """
+    from rclpy.action import ActionClient
+
+    client = ActionClient(node, action_type, name)
+    try:
+        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+        feedback: list = []
+        handle = spin_until(
+            node,
+            client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback)),
+            SERVICE_CALL_TIMEOUT,
+        )
+        assert handle.accepted, f"{name} rejected the goal"
+        yield handle, feedback
     finally:
         client.destroy()
 

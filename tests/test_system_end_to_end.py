@@ -119,8 +119,7 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
     """
     import time
 
-    from harness import spin_until
-    from rclpy.action import ActionClient
+    from harness import action_goal, spin_until
 
     from sdar_interfaces.srv import PlanMotion
 
@@ -152,25 +151,15 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
         assert result.status == Rearrange.Result.INVALID_GOAL
         assert expected in result.message, result.message
 
-    client = ActionClient(client_node, Rearrange, "/sdar/rearrange")
-    try:
-        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
-        phases = []
-        handle = spin_until(
-            client_node,
-            client.send_goal_async(
-                _goal(inst, tmp_path), feedback_callback=lambda f: phases.append(f.feedback)
-            ),
-            30.0,
-        )
-        assert handle.accepted
+    with action_goal(client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path)) as (
+        handle,
+        phases,
+    ):
         executing = Rearrange.Feedback.EXECUTING
         assert spin_while(client_node, lambda: not any(f.phase == executing for f in phases), 120)
         planner.kill()
         t0 = time.monotonic()
         result = spin_until(client_node, handle.get_result_async(), 120.0).result
-    finally:
-        client.destroy()
     assert result.status == Rearrange.Result.SERVICE_UNAVAILABLE, result.message
     assert "motion_planner_node" in result.message
     assert time.monotonic() - t0 < 60.0
@@ -190,8 +179,7 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
 
 def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
     import numpy as np
-    from harness import spin_until
-    from rclpy.action import ActionClient
+    from harness import action_goal, spin_until
     from sensor_msgs.msg import JointState
 
     inst, path = _instance("S", 4, 1, tmp_path)
@@ -201,24 +189,15 @@ def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
     client_node.create_subscription(
         JointState, "/joint_states", lambda m: joints.__setitem__("latest", m), 10
     )
-    client = ActionClient(client_node, Rearrange, "/sdar/rearrange")
-    try:
-        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
-        progress = []
-        handle = spin_until(
-            client_node,
-            client.send_goal_async(
-                _goal(inst, tmp_path), feedback_callback=lambda f: progress.append(f.feedback)
-            ),
-            30.0,
-        )
+    with action_goal(client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path)) as (
+        handle,
+        progress,
+    ):
         executing = Rearrange.Feedback.EXECUTING
         assert spin_while(client_node, lambda: not any(f.phase == executing for f in progress), 120)
         spin_while(client_node, lambda: True, 1.0)  # well into the motion
         spin_until(client_node, handle.cancel_goal_async(), 30.0)
         result = spin_until(client_node, handle.get_result_async(), 60.0).result
-    finally:
-        client.destroy()
     assert result.status == Rearrange.Result.CANCELED, result.message
     assert "during the execution of step 0" in result.message
     spin_while(client_node, lambda: True, 1.5)

@@ -110,8 +110,7 @@ def test_shim_refuses_bad_motions_with_codes(launch, client_node):
 
 def test_cancel_during_execution_stops_both_arms(launch, client_node):
     import numpy as np
-    from harness import spin_until
-    from rclpy.action import ActionClient
+    from harness import action_goal, spin_until
     from sensor_msgs.msg import JointState
 
     _, _, motion = _planned_first_step()
@@ -127,24 +126,14 @@ def test_cancel_during_execution_stops_both_arms(launch, client_node):
         JointState, "/joint_states", lambda m: joints.__setitem__("latest", m), 10
     )
     assert spin_while(client_node, lambda: "latest" not in joints, NODE_START_TIMEOUT)
-    client = ActionClient(client_node, ExecuteDualArmMotion, "/sdar/execute_motion")
-    try:
-        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
-        progress = []
-        handle = spin_until(
-            client_node,
-            client.send_goal_async(
-                ExecuteDualArmMotion.Goal(motion=motion),
-                feedback_callback=lambda f: progress.append(f.feedback.progress),
-            ),
-            30.0,
-        )
-        assert handle.accepted
-        assert spin_while(client_node, lambda: not progress or progress[-1] < 0.1, 60.0)
+    goal = ExecuteDualArmMotion.Goal(motion=motion)
+    with action_goal(client_node, ExecuteDualArmMotion, "/sdar/execute_motion", goal) as (
+        handle,
+        progress,
+    ):
+        assert spin_while(client_node, lambda: not progress or progress[-1].progress < 0.1, 60.0)
         spin_until(client_node, handle.cancel_goal_async(), 30.0)
         result = spin_until(client_node, handle.get_result_async(), 30.0).result
-    finally:
-        client.destroy()
     assert result.error_code == ExecuteDualArmMotion.Result.CANCELED
     # The arms come to rest (short deceleration), well before the planned motion would end.
     spin_while(client_node, lambda: True, 1.5)
