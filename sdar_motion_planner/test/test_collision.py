@@ -65,6 +65,14 @@ def test_held_box_hitting_a_standing_box_collides(cell):
     into = _reach(cell, "left", 0.0, -0.1, 0.04 + 0.05, seed=grasp)
     pairs = scene.colliding_pairs(np.concatenate([into, cell.home]))
     assert ("object_0", "object_1") in pairs
+    # The batched check (a synced copy of the scene) sees the same, and follows changes.
+    path = [np.concatenate([over, cell.home]), np.concatenate([into, cell.home])]
+    np.testing.assert_array_equal(scene.in_collision_batch(path), [False, True])
+    scene.set_object_poses({1: Pose2(0.15, 0.2, 0.0)})  # the tall box moves away
+    np.testing.assert_array_equal(scene.in_collision_batch(path), [False, False])
+    scene.detach("left")
+    scene.set_object_poses({0: Pose2(0.0, -0.1, 0.0), 1: Pose2(0.15, 0.2, 0.0)})
+    assert scene.in_collision_batch(path).tolist() == [scene.in_collision(q) for q in path]
 
 
 @pytest.mark.parametrize("seed", range(3))

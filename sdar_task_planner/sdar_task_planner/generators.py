@@ -19,6 +19,7 @@ import numpy as np
 from .arrangement import Instance, ObjectSpec, Pose2, Shape
 from .dependency_graph import build_dependency_graph, classify, strongly_connected_components
 from .feasibility import InfeasibleError, check_arrangement, check_objects
+from .geometry import footprint_distance
 from .tabletop import TabletopLimits
 
 CATEGORIES = ("R", "S", "D", "M")
@@ -36,6 +37,9 @@ class GeneratorOptions:
         height_range: object heights [m].
         jitter: largest random offset [m] of a pose from its slot centre.
         margin: clearance [m] kept between footprints that must not conflict.
+        finger_room: space [m] a finger pad needs beside the face it closes on (pad
+            thickness + approach clearance of the cell's 2F-85 class gripper).
+        finger_width: width [m] of a finger pad.
     """
 
     density: float = 0.7
@@ -44,6 +48,8 @@ class GeneratorOptions:
     height_range: tuple[float, float] = (0.04, 0.07)
     jitter: float = 0.004
     margin: float = 0.004
+    finger_room: float = 0.018
+    finger_width: float = 0.022
 
 
 def _grid(limits: TabletopLimits, spacing: float, inset: float) -> np.ndarray:
@@ -173,6 +179,48 @@ def _assignment(category: str, n: int, rng: np.random.Generator) -> tuple[list[i
     return slots, n + extra
 
 
+def _graspable(
+    oid: int,
+    objects: dict[int, ObjectSpec],
+    poses: dict[int, Pose2],
+    limits: TabletopLimits,
+    options: GeneratorOptions,
+) -> bool:
+    """True when some closing direction leaves both finger pads clear of the neighbours.
+
+    A 2D proxy of the motion planner's grasp check: on a packed table an object whose
+    every side is boxed in by its neighbours cannot be picked (or placed) at all.
+    """
+    spec, pose = objects[oid], poses[oid]
+    if spec.shape is Shape.CYLINDER:
+        yaws = [pose.theta + k * math.pi / 8 for k in range(8)]
+        widths = [spec.size[0]] * 8
+    else:
+        yaws = [pose.theta, pose.theta + math.pi / 2]
+        widths = [spec.size[0], spec.size[1]]
+    pad = ObjectSpec(-1, Shape.BOX, (options.finger_room, options.finger_width, spec.size[2]))
+    near = [
+        j
+        for j in poses
+        if j != oid
+        and math.hypot(poses[j].x - pose.x, poses[j].y - pose.y)
+        < spec.radius_xy + objects[j].radius_xy + 2 * options.finger_room + options.finger_width
+    ]
+    for yaw, width in zip(yaws, widths, strict=True):
+        if width > limits.max_grasp_width:
+            continue
+        c, s = math.cos(yaw), math.sin(yaw)
+        offset = 0.5 * width + 0.5 * options.finger_room
+        pads = [Pose2(pose.x + k * offset * c, pose.y + k * offset * s, yaw) for k in (-1, 1)]
+        if all(
+            footprint_distance(pad, p, objects[j], poses[j]) > options.margin
+            for p in pads
+            for j in near
+        ):
+            return True
+    return False
+
+
 def _has_structure(category: str, n: int, instance: Instance, margin: float) -> bool:
     graph = build_dependency_graph(instance.objects, instance.start, instance.goal, margin=margin)
     if len(graph.nodes) != n:
@@ -226,6 +274,12 @@ def generate(
             check_arrangement(objects, goal, limits, name="goal")
         except InfeasibleError:
             continue
+        if not all(
+            _graspable(i, objects, poses, limits, options)
+            for poses in (start, goal)
+            for i in objects
+        ):
+            continue  # a boxed-in object could not be picked or placed by any gripper
         if _has_structure(category, n, instance, options.margin):
             return instance
     raise ValueError(

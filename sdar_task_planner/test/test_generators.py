@@ -42,3 +42,33 @@ def test_generation_is_reproducible(limits):
 def test_bad_generator_input(limits, category, n, message):
     with pytest.raises(ValueError, match=message):
         generate(category, n, 0, limits)
+
+
+@pytest.mark.parametrize("category", list("RSDM"))
+def test_dense_instances_leave_room_for_the_fingers(limits, category):
+    from sdar_task_planner.generators import GeneratorOptions, _graspable
+
+    options = GeneratorOptions()
+    inst = generate(category, 40, 3, limits)
+    for poses in (inst.start, inst.goal):
+        for oid in inst.objects:
+            assert _graspable(oid, dict(inst.objects), dict(poses), limits, options), oid
+
+
+def test_a_boxed_in_object_is_not_graspable(limits):
+    from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
+    from sdar_task_planner.generators import GeneratorOptions, _graspable
+
+    box = (0.03, 0.03, 0.05)
+    objects = {i: ObjectSpec(i, Shape.BOX, box) for i in range(5)}
+    gap = 0.03 + 0.01  # neighbours 10 mm away on all four sides: no room for a pad
+    poses = {
+        0: Pose2(0.0, 0.0, 0.0),
+        1: Pose2(gap, 0.0, 0.0),
+        2: Pose2(-gap, 0.0, 0.0),
+        3: Pose2(0.0, gap, 0.0),
+        4: Pose2(0.0, -gap, 0.0),
+    }
+    assert not _graspable(0, objects, poses, limits, GeneratorOptions())
+    del poses[3], poses[4]  # free along y: close the fingers along y
+    assert _graspable(0, {i: objects[i] for i in poses}, poses, limits, GeneratorOptions())
