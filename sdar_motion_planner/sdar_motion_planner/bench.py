@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 from sdar_task_planner.arrangement import Instance
-from sdar_task_planner.generators import CATEGORIES, generate
+from sdar_task_planner.generators import CATEGORIES, GeneratorOptions, generate
 from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
 from sdar_task_planner.tabletop import TabletopLimits, load_limits
 from sdar_task_planner.task_only import plan_task_only
@@ -67,7 +67,14 @@ def task_bench(limits: TabletopLimits, seeds: int) -> dict:
         lim = _big_limits(limits, n) if n > 40 else limits
         samples = []
         for seed in range(seeds):
-            inst = generate("M" if n <= 40 else "R", n, seed, lim)
+            # Symbolic timing on a larger table: nothing is grasped, so packed is fine.
+            inst = generate(
+                "M" if n <= 40 else "R",
+                n,
+                seed,
+                lim,
+                GeneratorOptions(require_finger_room=n <= 40),
+            )
             opts = TaskPlannerOptions(margin=lim.clearance)
             t0 = time.perf_counter()
             plan_next_step(inst.objects, inst.start, inst.goal, ArmState(), ArmState(), opts)

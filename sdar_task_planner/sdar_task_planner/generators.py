@@ -40,6 +40,8 @@ class GeneratorOptions:
         finger_room: space [m] a finger pad needs beside the face it closes on (pad
             thickness + approach clearance of the cell's 2F-85 class gripper).
         finger_width: width [m] of a finger pad.
+        require_finger_room: reject draws in which an object is boxed in (off only for
+            symbolic studies that never grasp).
     """
 
     density: float = 0.7
@@ -50,6 +52,7 @@ class GeneratorOptions:
     margin: float = 0.004
     finger_room: float = 0.018
     finger_width: float = 0.022
+    require_finger_room: bool = True
 
 
 def _grid(limits: TabletopLimits, spacing: float, inset: float) -> np.ndarray:
@@ -274,7 +277,7 @@ def generate(
             check_arrangement(objects, goal, limits, name="goal")
         except InfeasibleError:
             continue
-        if not all(
+        if options.require_finger_room and not all(
             _graspable(i, objects, poses, limits, options)
             for poses in (start, goal)
             for i in objects
