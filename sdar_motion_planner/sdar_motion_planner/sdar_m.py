@@ -268,6 +268,37 @@ class MotionPlanner:
             plan_time_s=time.perf_counter() - t_all,
         )
 
+    def _goal_reachable(
+        self, oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+    ) -> bool:
+        """True when some arm has a grasp (IK, collision-free key poses) at the goal."""
+        placed = dict(current)
+        placed[oid] = goal[oid]
+        neighbours = {j: p for j, p in current.items() if j != oid}
+        for k, arm in enumerate(ARMS):
+            seed = self.cell.home_q[6 * k : 6 * k + 6]
+            if self._arm_options(arm, oid, [goal[oid]], False, placed, seed, neighbours):
+                return True
+        return False
+
+    def _buffer_near(
+        self, oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+    ) -> tuple[float, float]:
+        """Where a buffer is sought: by the goal, or half-way for a hand-over.
+
+        A buffered object whose goal is already free is being handed over (see
+        :meth:`_single_arm_candidates`).
+        """
+        g, c = goal[oid], current[oid]
+        free = not any(
+            footprints_conflict(
+                self.objects[oid], g, self.objects[j], p, margin=self.cell.tabletop.clearance
+            )
+            for j, p in current.items()
+            if j != oid
+        )
+        return (0.5 * (g.x + c.x), 0.5 * (g.y + c.y)) if free else (g.x, g.y)
+
     def _single_arm_candidates(
         self, candidates: list[SubTask], current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
     ) -> list[SubTask]:
@@ -300,6 +331,18 @@ class MotionPlanner:
                     SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
                 ]
                 out += arms if near_left else arms[::-1]
+                if not blocked and self._goal_reachable(oid, current, goal):
+                    # Hand-over: when no arm can carry it all the way, the arm on its
+                    # side puts it down half-way (a buffer near the midpoint) and a later
+                    # step takes it on from there. Only towards a goal some arm can reach
+                    # (else it would be relayed forever).
+                    relay = ArmTask.move(oid, to_buffer=True)
+                    start_left = current[oid].x <= 0.0
+                    out.append(
+                        SubTask(SubTaskKind.SINGLE, relay, ArmTask.retract())
+                        if start_left
+                        else SubTask(SubTaskKind.SINGLE, ArmTask.retract(), relay)
+                    )
         return out
 
     # -- SELECTBESTTASK ---------------------------------------------------------------------
@@ -410,7 +453,7 @@ class MotionPlanner:
                     occupied=remaining,
                     avoid_goals={j: p for j, p in unfinished.items() if j != oid},
                     limits=self.cell.tabletop,
-                    near=(goal[oid].x, goal[oid].y),
+                    near=self._buffer_near(oid, current, goal),
                     rng=self.rng,
                     count=self.options.buffer_candidates,
                     extra_occupied=extra,
