@@ -139,3 +139,91 @@ def test_cancel_during_execution_stops_both_arms(launch, client_node):
     spin_while(client_node, lambda: True, 1.5)
     speed = np.abs(np.array(joints["latest"].velocity[:12]))
     assert speed.max() < 0.05, speed
+
+
+def _sim(launch):
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
+        real_time_factor=2.0,
+    )
+
+
+def test_a_driver_slowed_by_speed_scaling_is_followed(launch, client_node):
+    from harness import call_service
+
+    from sdar_interfaces.srv import SetSpeedScaling
+
+    _, _, motion = _planned_first_step()
+    _sim(launch)
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    for arm in ("left", "right"):
+        res = call_service(
+            client_node,
+            SetSpeedScaling,
+            "/sdar/sim/set_speed_scaling",
+            SetSpeedScaling.Request(arm=arm, factor=0.5),
+            timeout=NODE_START_TIMEOUT,
+        )
+        assert res.success, res.message
+    feedback = []
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=motion),
+        timeout=EXECUTION_TIMEOUT,
+        feedback=lambda f: feedback.append(f.feedback),
+    )
+    assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
+    assert any(f.left_speed_scaling == pytest.approx(0.5) for f in feedback)
+    assert max(f.max_tracking_error for f in feedback) < 0.05
+
+
+def test_a_driver_that_rejects_or_stops_is_reported(launch, client_node):
+    from harness import call_service
+
+    from sdar_interfaces.srv import StepSimulation
+
+    _, _, motion = _planned_first_step()
+    _sim(launch)
+    # Fault injection: start stamps far in the past, so the driver rejects every
+    # trajectory as ending in the past (what a JTC does with a stale stamp).
+    stale = launch(
+        "sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True, start_delay=-100.0
+    )
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=motion),
+        timeout=EXECUTION_TIMEOUT,
+    )
+    assert res.error_code in (
+        ExecuteDualArmMotion.Result.PATH_TOLERANCE_VIOLATED,
+        ExecuteDualArmMotion.Result.GOAL_TOLERANCE_VIOLATED,
+    ), res.error_string
+    assert "the driver did not execute the trajectory" in res.error_string
+    stale.stop()
+    # A driver that stops publishing mid-motion (here: the simulation paused) fails the
+    # goal with NO_JOINT_STATES instead of hanging it.
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    from harness import action_goal, spin_until
+
+    goal = ExecuteDualArmMotion.Goal(motion=motion)
+    with action_goal(client_node, ExecuteDualArmMotion, "/sdar/execute_motion", goal) as (
+        handle,
+        progress,
+    ):
+        assert spin_while(client_node, lambda: not progress or progress[-1].progress < 0.05, 60)
+        paused = call_service(
+            client_node,
+            StepSimulation,
+            "/sdar/sim/step",
+            StepSimulation.Request(command=StepSimulation.Request.PAUSE),
+        )
+        assert paused.success
+        result = spin_until(client_node, handle.get_result_async(), 30.0).result
+    assert result.error_code == ExecuteDualArmMotion.Result.NO_JOINT_STATES, result.error_string
+    assert "stopped arriving" in result.error_string

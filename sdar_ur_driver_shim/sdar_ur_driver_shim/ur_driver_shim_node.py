@@ -179,6 +179,7 @@ class UrDriverShimNode(Node):
         self.have_state = False
         self.state_stamp = 0.0  # [s] header stamp of the latest /joint_states
         self.clock_rate = ClockRate()  # driver seconds per wall second (1 on a robot)
+        self.state_wall = time.monotonic()  # [s, wall] when the latest /joint_states came
         self.scaling = dict.fromkeys(self.arms, 1.0)
         # One at a time and in order: concurrent callbacks would mix positions and
         # stamps of different measurements.
@@ -231,7 +232,8 @@ class UrDriverShimNode(Node):
             self.state[name] = (float(q), float(v))
         self.have_state = all(j in self.state for j in self.all_joints)
         self.state_stamp = stamp
-        self.clock_rate.add(time.monotonic(), stamp)
+        self.state_wall = time.monotonic()
+        self.clock_rate.add(self.state_wall, stamp)
 
     def _q(self) -> np.ndarray:
         return np.array([self.state[j][0] for j in self.all_joints])
@@ -384,6 +386,28 @@ class UrDriverShimNode(Node):
         )
         return self._finish(goal_handle, Result.SUCCESSFUL, "")
 
+    @staticmethod
+    def _not_moved(measured_q: np.ndarray, traj) -> str:
+        """A hint for a failure where the arms never left the segment's first point."""
+        if np.abs(measured_q - traj.q[0]).max() >= 1e-3:
+            return ""
+        return (
+            "; the arms have not moved: the driver did not execute the trajectory "
+            "(rejected it, or its controller is not running — see the driver's log)"
+        )
+
+    def _silent(self) -> tuple[int, str] | None:
+        """NO_JOINT_STATES (arms stopped) when /joint_states stopped arriving mid-goal."""
+        quiet = time.monotonic() - self.state_wall
+        if quiet > self.params.joint_state_timeout:
+            self._stop()
+            return (
+                Result.NO_JOINT_STATES,
+                f"/joint_states stopped arriving {quiet:.1f} s ago during the motion "
+                "(is the driver running?)",
+            )
+        return None
+
     def _canceled(self, goal_handle) -> tuple[int, str] | None:
         if goal_handle.is_cancel_requested:
             self._stop()
@@ -418,8 +442,8 @@ class UrDriverShimNode(Node):
             if self.finger_joint[arm] in self.state  # a driver without one: nothing to watch
         }
         while True:
-            await self._sleep(p.period)
-            if (failure := self._canceled(goal_handle)) is not None:
+            await self._sleep_wall(p.period)  # a stalled /clock must not stall the watch
+            if (failure := self._canceled(goal_handle) or self._silent()) is not None:
                 return failure
             now = self.state_stamp - t0
             settled = [
@@ -468,8 +492,8 @@ class UrDriverShimNode(Node):
         clock = ScaledClock()  # trajectory time at the /joint_states stamps
         end_wait = None
         while True:
-            await self._sleep(p.period)
-            if (failure := self._canceled(goal_handle)) is not None:
+            await self._sleep_wall(p.period)  # a stalled /clock must not stall the watch
+            if (failure := self._canceled(goal_handle) or self._silent()) is not None:
                 return failure
             now = self.state_stamp
             elapsed = clock.advance(now, start, min(self.scaling.values()))
@@ -484,7 +508,8 @@ class UrDriverShimNode(Node):
                     return (
                         Result.PATH_TOLERANCE_VIOLATED,
                         f"{self.all_joints[j]} is {error[j]:.3f} rad off the path at "
-                        f"t={segment.t_offset + elapsed:.2f} s (tolerance {path_tol})",
+                        f"t={segment.t_offset + elapsed:.2f} s (tolerance {path_tol})"
+                        + self._not_moved(measured_q, traj),
                     )
                 goal_handle.publish_feedback(
                     ExecuteDualArmMotion.Feedback(
@@ -507,7 +532,7 @@ class UrDriverShimNode(Node):
                     Result.GOAL_TOLERANCE_VIOLATED,
                     f"{self.all_joints[j]} is {error[j]:.3f} rad from the goal at "
                     f"t={segment.t_offset + traj.duration:.2f} s, {goal_time_tol} s after "
-                    f"it was due (tolerance {goal_tol})",
+                    f"it was due (tolerance {goal_tol})" + self._not_moved(measured_q, traj),
                 )
 
 
