@@ -203,3 +203,72 @@ def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
     spin_while(client_node, lambda: True, 1.5)
     speed = np.abs(np.array(joints["latest"].velocity[:12]))
     assert speed.max() < 0.05, speed
+
+
+def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, client_node, tmp_path):
+    """Someone moves an object the robot just placed: the next steps start from the table."""
+    import json
+
+    from harness import action_goal, call_service, spin_until
+    from sdar_motion_planner.cell import load_cell
+    from sdar_task_planner.arrangement import Pose2
+    from sdar_task_planner.conversions import arrangement_from_msg, arrangement_to_msg
+    from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+
+    from sdar_interfaces.srv import LoadArrangement
+
+    inst, path = _instance("S", 4, 1, tmp_path)
+    limits = load_cell(REPO / "config" / "cell.yaml").tabletop
+    launch(
+        "sdar_sim_bridge",
+        "sim_bridge_node",
+        instance_file=str(path),
+        real_time_factor=1.5,
+        state_rate=STATE_RATE,
+    )
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    launch("sdar_motion_planner", "motion_planner_node")
+    # A long settle time leaves the test a window to move an object before the planner
+    # looks at the table after step 0.
+    launch("sdar_task_planner", "task_planner_node", use_sim_time=True, observe_settle=3.0)
+    seen = _observer(client_node)
+    moved = {}
+    with action_goal(client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path)) as (
+        handle,
+        feedback,
+    ):
+        observing = Rearrange.Feedback.OBSERVING
+        assert spin_while(client_node, lambda: not any(f.phase == observing for f in feedback), 300)
+        _, table = arrangement_from_msg(seen["latest"], name="table")
+        placed = [
+            i
+            for i, p in table.items()
+            if p.close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+            and not inst.start[i].close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+        ]
+        assert placed, "step 0 placed no object at its goal"
+        oid = placed[0]
+        for dx, dy in ((0.03, 0), (-0.03, 0), (0, 0.03), (0, -0.03), (0.04, 0.04)):
+            p = table[oid]
+            trial = dict(table)
+            trial[oid] = Pose2(p.x + dx, p.y + dy, p.theta)
+            try:
+                check_arrangement(inst.objects, trial, limits)
+            except InfeasibleError:
+                continue
+            moved[oid] = trial[oid]
+            break
+        assert moved, f"no free spot next to object {oid}"
+        res = call_service(
+            client_node,
+            LoadArrangement,
+            "/sdar/sim/move_objects",
+            LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
+        )
+        assert res.success, res.message
+        result = spin_until(client_node, handle.get_result_async(), 600.0).result
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    plan = json.loads((tmp_path / "executed.json").read_text())
+    assert any(f"object {oid} is" in note for note in plan["metrics"]["replanned"])
+    spin_while(client_node, lambda: True, 1.0)
+    _assert_at_goal(inst, seen["latest"])

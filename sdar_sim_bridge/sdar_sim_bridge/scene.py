@@ -124,6 +124,29 @@ class SimScene:
         self.data.ctrl[self._act] = q
         mujoco.mj_forward(self.model, self.data)
 
+    def move_object(self, oid: int, pose: Pose2) -> None:
+        """Put an object down at ``pose`` on the table, at rest (a person moving it).
+
+        Raises:
+            ValueError: unknown id, or the object is held by a gripper.
+        """
+        if oid not in self._object_body:
+            raise ValueError(f"unknown object id {oid}")
+        if oid in self.held.values():
+            raise ValueError(f"object {oid} is held by a gripper")
+        joint = self.model.body_jntadr[self._object_body[oid]]
+        qadr, dadr = self.model.jnt_qposadr[joint], self.model.jnt_dofadr[joint]
+        half = 0.5 * self.objects[oid].height
+        self.data.qpos[qadr : qadr + 3] = [pose.x, pose.y, half]
+        self.data.qpos[qadr + 3 : qadr + 7] = [
+            math.cos(0.5 * pose.theta),
+            0.0,
+            0.0,
+            math.sin(0.5 * pose.theta),
+        ]
+        self.data.qvel[dadr : dadr + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
     def set_arm_targets(self, q: npt.ArrayLike, qd: npt.ArrayLike | None = None) -> None:
         """Servo set-points: positions (12,) [rad] and, optionally, velocities [rad/s].
 

@@ -182,6 +182,9 @@ class SimBridgeNode(Node):
             LoadArrangement, "/sdar/sim/load_arrangement", self._on_load, callback_group=group
         )
         self.create_service(
+            LoadArrangement, "/sdar/sim/move_objects", self._on_move, callback_group=group
+        )
+        self.create_service(
             ResetSimulation, "/sdar/sim/reset", self._on_reset, callback_group=group
         )
         self.create_service(StepSimulation, "/sdar/sim/step", self._on_step, callback_group=group)
@@ -373,6 +376,28 @@ class SimBridgeNode(Node):
             response.success, response.message = False, str(err)
             return response
         response.success, response.message = True, f"loaded {len(objects)} object(s)"
+        return response
+
+    def _on_move(
+        self, request: LoadArrangement.Request, response: LoadArrangement.Response
+    ) -> LoadArrangement.Response:
+        """Move the named objects to new poses in place: time, arms and grasps go on."""
+        try:
+            _, poses = arrangement_from_msg(request.arrangement, name="arrangement")
+            if request.joint_positions:
+                raise ValueError("move_objects moves objects only: leave joint_positions empty")
+            with self._service_lock():
+                for oid in poses:  # check all before moving any
+                    if oid not in self._objects:
+                        raise ValueError(f"unknown object id {oid}")
+                    if oid in self.sim.held.values():
+                        raise ValueError(f"object {oid} is held by a gripper")
+                for oid, pose in poses.items():
+                    self.sim.move_object(oid, pose)
+        except ValueError as err:
+            response.success, response.message = False, str(err)
+            return response
+        response.success, response.message = True, f"moved {len(poses)} object(s)"
         return response
 
     def _on_reset(self, request, response: ResetSimulation.Response) -> ResetSimulation.Response:

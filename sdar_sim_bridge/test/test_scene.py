@@ -123,3 +123,16 @@ def test_objects_that_are_not_held_can_be_pushed(cell):
     state = sim.object_states()[0]
     assert state.held_by is None
     assert math.hypot(state.pose.x, state.pose.y) > 0.02 or state.tilt > 0.3  # it moved
+
+
+def test_an_object_moved_by_hand_rests_where_it_was_put(cell):
+    box = ObjectSpec(0, Shape.BOX, (0.04, 0.03, 0.05))
+    sim = SimScene(cell, {0: box}, {0: Pose2(0.0, 0.0, 0.0)})
+    sim.step(100)
+    t = sim.time
+    sim.move_object(0, Pose2(0.1, -0.05, 0.7))
+    sim.step(250)
+    _assert_at(sim, 0, Pose2(0.1, -0.05, 0.7))
+    assert sim.time > t  # time goes on: nothing was reset
+    with pytest.raises(ValueError, match="unknown object id 5"):
+        sim.move_object(5, Pose2(0.0, 0.0, 0.0))
