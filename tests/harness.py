@@ -69,17 +69,34 @@ class NodeProcess:
         self._log.close()
 
 
-def call_service(node, srv_type, name: str, request, *, timeout: float = SERVICE_CALL_TIMEOUT):
+def call_service(
+    node, srv_type, name: str, request, *, timeout: float = SERVICE_CALL_TIMEOUT, attempts=1
+):
     """Call a service from the test process, waiting on its future with a named timeout.
 
-    One client per service and node is kept and reused for the node's lifetime.
+    One client per service and node is kept and reused for the node's lifetime. With
+    ``attempts`` > 1 an unanswered request is sent again (for idempotent services): the
+    first response to a client that has just been created can be lost while DDS is
+    still matching its response reader ("failed to send response (timeout)").
     """
+    import rclpy
 
     clients = node.__dict__.setdefault("_sdar_clients", {})
     if name not in clients:
         clients[name] = node.create_client(srv_type, name)
     client = clients[name]
     assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+    for _ in range(attempts - 1):
+        future = client.call_async(request)
+        executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
+        try:
+            executor.spin_until_future_complete(future, timeout_sec=timeout)
+        finally:
+            executor.remove_node(node)
+        if future.done():
+            return future.result()
+        client.remove_pending_request(future)
     return spin_until(node, client.call_async(request), timeout)
 
 

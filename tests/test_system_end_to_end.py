@@ -37,7 +37,8 @@ def _instance(category: str, n: int, seed: int, tmp_path):
     return inst, path
 
 
-def _start_cell(launch, instance_file, *, real_time_factor=1.5):
+def _start_cell(launch, instance_file, *, real_time_factor=1.5, **task_planner_params):
+    """The four nodes: sim bridge, shim, motion planner, task planner (with its params)."""
     launch(
         "sdar_sim_bridge",
         "sim_bridge_node",
@@ -47,7 +48,9 @@ def _start_cell(launch, instance_file, *, real_time_factor=1.5):
     )
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     planner = launch("sdar_motion_planner", "motion_planner_node")
-    tasks = launch("sdar_task_planner", "task_planner_node", use_sim_time=True)
+    tasks = launch(
+        "sdar_task_planner", "task_planner_node", use_sim_time=True, **task_planner_params
+    )
     return planner, tasks
 
 
@@ -124,16 +127,7 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
     from sdar_interfaces.srv import PlanMotion
 
     inst, path = _instance("S", 4, 1, tmp_path)
-    launch(
-        "sdar_sim_bridge",
-        "sim_bridge_node",
-        instance_file=str(path),
-        real_time_factor=1.5,
-        state_rate=STATE_RATE,
-    )
-    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
-    planner = launch("sdar_motion_planner", "motion_planner_node")
-    launch("sdar_task_planner", "task_planner_node", use_sim_time=True, service_timeout=5.0)
+    planner, _ = _start_cell(launch, path, service_timeout=5.0)
     seen = _observer(client_node)
 
     unknown = _goal(inst, tmp_path)
@@ -219,18 +213,9 @@ def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, clie
 
     inst, path = _instance("S", 4, 1, tmp_path)
     limits = load_cell(REPO / "config" / "cell.yaml").tabletop
-    launch(
-        "sdar_sim_bridge",
-        "sim_bridge_node",
-        instance_file=str(path),
-        real_time_factor=1.5,
-        state_rate=STATE_RATE,
-    )
-    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
-    launch("sdar_motion_planner", "motion_planner_node")
     # A long settle time leaves the test a window to move an object before the planner
     # looks at the table after step 0.
-    launch("sdar_task_planner", "task_planner_node", use_sim_time=True, observe_settle=3.0)
+    _start_cell(launch, path, observe_settle=6.0)
     seen = _observer(client_node)
     moved = {}
     with action_goal(client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path)) as (
@@ -264,6 +249,8 @@ def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, clie
             LoadArrangement,
             "/sdar/sim/move_objects",
             LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
+            timeout=1.0,  # well inside the planner's observe_settle window
+            attempts=3,
         )
         assert res.success, res.message
         result = spin_until(client_node, handle.get_result_async(), 600.0).result

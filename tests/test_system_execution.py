@@ -164,7 +164,8 @@ def test_a_driver_slowed_by_speed_scaling_is_followed(launch, client_node):
             SetSpeedScaling,
             "/sdar/sim/set_speed_scaling",
             SetSpeedScaling.Request(arm=arm, factor=0.5),
-            timeout=NODE_START_TIMEOUT,
+            timeout=10.0,
+            attempts=3,
         )
         assert res.success, res.message
     feedback = []
@@ -222,6 +223,8 @@ def test_a_driver_that_rejects_or_stops_is_reported(launch, client_node):
             StepSimulation,
             "/sdar/sim/step",
             StepSimulation.Request(command=StepSimulation.Request.PAUSE),
+            timeout=5.0,
+            attempts=3,
         )
         assert paused.success
         result = spin_until(client_node, handle.get_result_async(), 30.0).result
