@@ -79,8 +79,6 @@ def call_service(
     first response to a client that has just been created can be lost while DDS is
     still matching its response reader ("failed to send response (timeout)").
     """
-    import rclpy
-
     clients = node.__dict__.setdefault("_sdar_clients", {})
     if name not in clients:
         clients[name] = node.create_client(srv_type, name)
@@ -88,20 +86,14 @@ def call_service(
     assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
     for _ in range(attempts - 1):
         future = client.call_async(request)
-        executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
-        executor.add_node(node)
-        try:
-            executor.spin_until_future_complete(future, timeout_sec=timeout)
-        finally:
-            executor.remove_node(node)
-        if future.done():
+        if _spin_future(node, future, timeout):
             return future.result()
         client.remove_pending_request(future)
     return spin_until(node, client.call_async(request), timeout)
 
 
-def spin_until(node, future, timeout: float):
-    """Spin ``node`` until ``future`` is done; assert it finished within ``timeout`` [s]."""
+def _spin_future(node, future, timeout: float) -> bool:
+    """Spin ``node`` until ``future`` is done or ``timeout`` [s] passed; True when done."""
     import rclpy
 
     executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
@@ -110,7 +102,12 @@ def spin_until(node, future, timeout: float):
         executor.spin_until_future_complete(future, timeout_sec=timeout)
     finally:
         executor.remove_node(node)
-    assert future.done(), f"no answer within {timeout} s"
+    return future.done()
+
+
+def spin_until(node, future, timeout: float):
+    """Spin ``node`` until ``future`` is done; assert it finished within ``timeout`` [s]."""
+    assert _spin_future(node, future, timeout), f"no answer within {timeout} s"
     return future.result()
 
 

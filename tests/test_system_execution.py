@@ -35,15 +35,20 @@ def _planned_first_step():
     return inst, result, motion_to_msg(result, cell, inst.objects)
 
 
-def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_node):
-    """A whole dual-arm pick-and-place through the shim puts both objects on their goals."""
-    _, result, motion = _planned_first_step()
+def _sim(launch, *, real_time_factor=2.0):
+    """The sim bridge with the running example's start arrangement."""
     launch(
         "sdar_sim_bridge",
         "sim_bridge_node",
         instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
-        real_time_factor=2.0,
+        real_time_factor=real_time_factor,
     )
+
+
+def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_node):
+    """A whole dual-arm pick-and-place through the shim puts both objects on their goals."""
+    _, result, motion = _planned_first_step()
+    _sim(launch)
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     objects: dict = {}
     client_node.create_subscription(
@@ -75,12 +80,7 @@ def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_no
 def test_shim_refuses_bad_motions_with_codes(launch, client_node):
     """Wrong joint names, a start far from the arms and a grasp in motion are refused."""
     _, _, motion = _planned_first_step()
-    launch(
-        "sdar_sim_bridge",
-        "sim_bridge_node",
-        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
-        real_time_factor=1.0,
-    )
+    _sim(launch, real_time_factor=1.0)
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     bad = ExecuteDualArmMotion.Goal(motion=motion)
     bad.motion.trajectory.joint_names = [
@@ -114,12 +114,7 @@ def test_cancel_during_execution_stops_both_arms(launch, client_node):
     from sensor_msgs.msg import JointState
 
     _, _, motion = _planned_first_step()
-    launch(
-        "sdar_sim_bridge",
-        "sim_bridge_node",
-        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
-        real_time_factor=1.0,
-    )
+    _sim(launch, real_time_factor=1.0)
     launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
     joints: dict = {}
     client_node.create_subscription(
@@ -139,15 +134,6 @@ def test_cancel_during_execution_stops_both_arms(launch, client_node):
     spin_while(client_node, lambda: True, 1.5)
     speed = np.abs(np.array(joints["latest"].velocity[:12]))
     assert speed.max() < 0.05, speed
-
-
-def _sim(launch):
-    launch(
-        "sdar_sim_bridge",
-        "sim_bridge_node",
-        instance_file=str(REPO / "config" / "instances" / "running_example.yaml"),
-        real_time_factor=2.0,
-    )
 
 
 def test_a_driver_slowed_by_speed_scaling_is_followed(launch, client_node):

@@ -14,16 +14,16 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from .arrangement import ObjectSpec, Pose2
-from .dependency_graph import build_dependency_graph, classify, minimum_feedback_vertex_set
+from .dependency_graph import classify, minimum_feedback_vertex_set
 from .sdar_t import (
     ArmTask,
     GripperAction,
-    SubTask,
     SubTaskKind,
     TaskPlan,
     TaskPlannerOptions,
-    _assign_arms,
-    _centroid_x,
+    assign_arms,
+    dependency_graph,
+    single_candidates,
 )
 
 
@@ -35,14 +35,7 @@ def baseline_next_step(
 ) -> TaskPlan:
     """The baseline's next step: up to two single-arm actions, both arm assignments."""
     options = options or TaskPlannerOptions()
-    graph = build_dependency_graph(
-        objects,
-        current,
-        goal,
-        margin=options.margin,
-        position_tol=options.position_tol,
-        angle_tol=options.angle_tol,
-    )
+    graph = dependency_graph(objects, current, goal, options)
     structure = classify(graph)
     succ = graph.successors
     ready = sorted(v for v in graph.nodes if not succ[v])
@@ -52,17 +45,12 @@ def baseline_next_step(
     if not ready and not mfvs and graph.nodes:
         # No free goal and no cycle: cannot happen on a consistent graph; buffer one.
         actions = [ArmTask.move(min(graph.nodes), to_buffer=True)]
-    candidates: list[SubTask] = []
+    candidates = []
     if len(actions) >= 2:
         kind = SubTaskKind.INDEPENDENT if not actions[1].to_buffer else SubTaskKind.CYCLE
-        candidates = _assign_arms(kind, actions[0], actions[1], current, goal)
+        candidates = assign_arms(kind, actions[0], actions[1], current, goal)
     elif actions:
-        task = actions[0]
-        subs = [
-            SubTask(SubTaskKind.SINGLE, task, ArmTask.retract()),
-            SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
-        ]
-        candidates = subs if _centroid_x(task.object_id, current, goal) <= 0.0 else subs[::-1]
+        candidates = single_candidates(actions[0], current, goal)
     grip = GripperAction.CLOSE if candidates else GripperAction.NONE
     return TaskPlan(
         candidates=tuple(candidates),

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from .arrangement import ObjectSpec, Pose2
@@ -182,7 +182,7 @@ def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2
     return 0.5 * (current[oid].x + goal[oid].x)
 
 
-def _assign_arms(
+def assign_arms(
     kind: SubTaskKind,
     a: ArmTask,
     b: ArmTask,
@@ -248,14 +248,8 @@ def plan_next_step(
             "SDAR-T plans both arms in the same stage"
         )
 
-    graph = build_dependency_graph(
-        objects,
-        current,
-        goal,
-        margin=options.margin,
-        position_tol=options.position_tol,
-        angle_tol=options.angle_tol,
-        off_table=[h for h in held if h is not None],
+    graph = dependency_graph(
+        objects, current, goal, options, off_table=[h for h in held if h is not None]
     )
     structure = classify(graph)
     candidates = _candidates(graph, structure, current, goal, options)
@@ -269,6 +263,37 @@ def plan_next_step(
         graph=graph,
         structure=structure,
     )
+
+
+def dependency_graph(
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    options: TaskPlannerOptions,
+    *,
+    off_table: Iterable[int] = (),
+) -> DependencyGraph:
+    """The dependency graph with the planner's margin and at-goal tolerances."""
+    return build_dependency_graph(
+        objects,
+        current,
+        goal,
+        margin=options.margin,
+        position_tol=options.position_tol,
+        angle_tol=options.angle_tol,
+        off_table=off_table,
+    )
+
+
+def single_candidates(
+    task: ArmTask, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+) -> list[SubTask]:
+    """One object alone, the other arm retracted: the arm on its side first."""
+    subs = [
+        SubTask(SubTaskKind.SINGLE, task, ArmTask.retract()),
+        SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
+    ]
+    return subs if _centroid_x(task.object_id, current, goal) <= 0.0 else subs[::-1]
 
 
 def _place_plan(left: ArmState, right: ArmState) -> TaskPlan:
@@ -299,13 +324,7 @@ def _candidates(
         return []
     if len(nodes) == 1:
         (only,) = nodes
-        task = ArmTask.move(only, to_buffer=bool(succ[only]))
-        near_left = _centroid_x(only, current, goal) <= 0.0
-        subs = [
-            SubTask(SubTaskKind.SINGLE, task, ArmTask.retract()),
-            SubTask(SubTaskKind.SINGLE, ArmTask.retract(), task),
-        ]
-        return subs if near_left else subs[::-1]
+        return single_candidates(ArmTask.move(only, to_buffer=bool(succ[only])), current, goal)
 
     independent = set(structure.independent)
     leaves = list(structure.leaves)
@@ -319,7 +338,7 @@ def _candidates(
         key = (-completions, 2 - completions, kind.value, -_separation(i, j, current, goal), i, j)
         a = ArmTask.move(i, to_buffer=not to_goal_i)
         b = ArmTask.move(j, to_buffer=not to_goal_j)
-        preferred, mirrored = _assign_arms(kind, a, b, current, goal)
+        preferred, mirrored = assign_arms(kind, a, b, current, goal)
         scored.append((key, preferred))
         scored.append(((*key[:-2], 1e9, i, j), mirrored))
 

@@ -17,9 +17,16 @@ import numpy as np
 from .arrangement import Instance, ObjectSpec, Pose2
 from .bounds import PlanBounds, compute_bounds
 from .buffers import sample_buffers
-from .dependency_graph import build_dependency_graph
 from .plan_format import Move, PlanStep
-from .sdar_t import ARMS, ArmAction, ArmState, SubTask, TaskPlannerOptions, plan_next_step
+from .sdar_t import (
+    ARMS,
+    ArmAction,
+    ArmState,
+    SubTask,
+    TaskPlannerOptions,
+    dependency_graph,
+    plan_next_step,
+)
 from .tabletop import TabletopLimits
 
 _log = logging.getLogger(__name__)
@@ -111,14 +118,7 @@ def plan_task_only(
     objects = instance.objects
     goal = instance.goal
     current = dict(instance.start)
-    initial = build_dependency_graph(
-        objects,
-        current,
-        goal,
-        margin=options.margin,
-        position_tol=options.position_tol,
-        angle_tol=options.angle_tol,
-    )
+    initial = dependency_graph(objects, current, goal, options)
     bounds = compute_bounds(initial, exact_limit=options.mfvs_exact_limit)
     max_steps = max_steps if max_steps is not None else 3 * len(objects) + 10
     steps: list[PlanStep] = []
