@@ -107,10 +107,15 @@ class CollisionScene:
         self.margin = margin
         for request in self.geom_data.collisionRequests:
             request.security_margin = margin
-        # Broad phase over the geometry AABBs; it honours the active-pair mask.
-        self._broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+        # Broad phase over the geometry AABBs; it honours the active-pair mask. With ~35
+        # geometries, testing every AABB pair (Coal's naive manager) beats maintaining a
+        # dynamic AABB tree: 2x the checks per second on the micro-benchmark's scene.
+        self._broadphase = pin.BroadPhaseManager_NaiveCollisionManager(
             self.model, self.geom_model, self.geom_data
         )
+        # Called directly (placements, broad-phase update, collide) rather than through
+        # pin.computeCollisions, whose Python overload dispatch costs a fifth of the check.
+        self._callback = pin.CollisionCallBackDefault(self.geom_model, self.geom_data, True)
         self.attachments: dict[str, Attachment] = {}
         self.poses: dict[int, Pose2] = {}
         self.on_table: set[int] = set()
@@ -287,7 +292,13 @@ class CollisionScene:
         """True when configuration q12 (12,) [rad] collides (broad phase + Coal)."""
         q = self.q_full
         q[self._arm_q_index] = q12
-        return bool(pin.computeCollisions(self.model, self.data, self._broadphase, q, True))
+        return self._collides(q)
+
+    def _collides(self, q: npt.NDArray[np.float64]) -> bool:
+        """Broad phase + Coal narrow phase at a full Pinocchio configuration."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, q)
+        self._broadphase.update(False)
+        return bool(self._broadphase.collide(self._callback))
 
     def in_collision_exhaustive(self, q12: npt.ArrayLike) -> bool:
         """Same as :meth:`in_collision`, every active pair in turn (the tests' reference)."""
@@ -315,13 +326,10 @@ class CollisionScene:
 
     def in_collision_batch(self, qs: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """Collision flags (N,) for configurations (N, 12) [rad]."""
-        qs = np.asarray(qs, dtype=float)
-        out = np.empty(len(qs), dtype=bool)
-        q = self.q_full
-        for k in range(len(qs)):
-            q[self._arm_q_index] = qs[k]
-            out[k] = pin.computeCollisions(self.model, self.data, self._broadphase, q, True)
-        return out
+        qs = np.asarray(qs, dtype=float).reshape(-1, 12)
+        full = np.repeat(self.q_full[None, :], len(qs), axis=0)
+        full[:, self._arm_q_index] = qs
+        return np.array([self._collides(q) for q in full], dtype=bool)
 
     def min_distance(self, q12: npt.ArrayLike) -> float:
         """Smallest distance [m] over the active pairs (negative: penetration)."""

@@ -65,7 +65,7 @@ def test_held_box_hitting_a_standing_box_collides(cell):
     into = _reach(cell, "left", 0.0, -0.1, 0.04 + 0.05, seed=grasp)
     pairs = scene.colliding_pairs(np.concatenate([into, cell.home]))
     assert ("object_0", "object_1") in pairs
-    # The batched check (a synced copy of the scene) sees the same, and follows changes.
+    # The batched check sees the same, and follows changes to the scene.
     path = [np.concatenate([over, cell.home]), np.concatenate([into, cell.home])]
     np.testing.assert_array_equal(scene.in_collision_batch(path), [False, True])
     scene.set_object_poses({1: Pose2(0.15, 0.2, 0.0)})  # the tall box moves away
@@ -91,6 +91,39 @@ def test_broad_phase_matches_exhaustive_pairs(cell, seed):
     ref = np.array([scene.in_collision_exhaustive(q) for q in qs])
     np.testing.assert_array_equal(fast, ref)
     assert 0 < fast.sum() < len(qs)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_broad_phase_matches_exhaustive_pairs_with_held_objects(cell, margin):
+    """The fast check agrees with every pair checked in turn, margins and grasps included."""
+    rng = np.random.default_rng(7)
+    objects = {
+        i: ObjectSpec(i, Shape.BOX if i % 2 else Shape.CYLINDER, (0.05, 0.04, 0.07))
+        for i in range(12)
+    }
+    scene = CollisionScene(cell, objects, margin=margin)
+    scene.set_object_poses(
+        {i: Pose2(-0.25 + 0.1 * (i % 6), -0.12 + 0.24 * (i // 6), 0.4 * i) for i in objects}
+    )
+    held = np.eye(4)
+    held[2, 3] = 0.06  # below the TCP, between the fingers
+    scene.attach("left", 0, held)
+    scene.attach("right", 1, held)
+    qs = np.concatenate([cell.home, cell.home]) + rng.normal(0, 0.5, (600, 12))
+    for _ in range(2):
+        fast = scene.in_collision_batch(qs)
+        ref = np.array([scene.in_collision_exhaustive(q) for q in qs])
+        np.testing.assert_array_equal(fast, ref)
+        assert 0 < fast.sum() < len(qs)
+        assert [scene.in_collision(q) for q in qs[:50]] == fast[:50].tolist()
+        scene.detach("left")  # and again with one object back on the table
+        scene.set_object_poses(
+            {
+                i: Pose2(-0.25 + 0.1 * (i % 6), -0.12 + 0.24 * (i // 6), 0.0)
+                for i in objects
+                if i != 1
+            }
+        )
 
 
 def test_unknown_object_is_rejected(cell):
