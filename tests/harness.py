@@ -15,6 +15,9 @@ INSTALL = REPO / "install"
 NODE_START_TIMEOUT = 30.0
 SERVICE_CALL_TIMEOUT = 30.0
 PROCESS_EXIT_TIMEOUT = 10.0
+# After a new client sees its server, DDS may still be matching the reverse direction (the
+# server's response writer to the client's reader); a response sent before that is lost.
+DISCOVERY_SETTLE = 0.3
 
 
 def executable(package: str, name: str) -> Path:
@@ -70,18 +73,22 @@ class NodeProcess:
 
 
 def call_service(
-    node, srv_type, name: str, request, *, timeout: float = SERVICE_CALL_TIMEOUT, attempts=1
+    node, srv_type, name: str, request, *, timeout: float = SERVICE_CALL_TIMEOUT, attempts=2
 ):
     """Call a service from the test process, waiting on its future with a named timeout.
 
-    One client per service and node is kept and reused for the node's lifetime. With
-    ``attempts`` > 1 an unanswered request is sent again (for idempotent services): the
-    first response to a client that has just been created can be lost while DDS is
-    still matching its response reader ("failed to send response (timeout)").
+    One client per service and node is kept and reused for the node's lifetime. A new
+    client waits for discovery to settle; with ``attempts`` > 1 an unanswered request is
+    sent again — pass ``attempts=1`` for a service that is not idempotent. The first
+    response to a client that has just been created can be lost while DDS is still
+    matching its response reader ("failed to send response (timeout)").
     """
     clients = node.__dict__.setdefault("_sdar_clients", {})
     if name not in clients:
-        clients[name] = node.create_client(srv_type, name)
+        client = node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+        _settle(node)
+        clients[name] = client
     client = clients[name]
     assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
     for _ in range(attempts - 1):
@@ -118,6 +125,7 @@ def run_action(node, action_type, name: str, goal, *, timeout: float, feedback=N
     client = ActionClient(node, action_type, name)
     try:
         assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+        _settle(node)
         handle = spin_until(
             node, client.send_goal_async(goal, feedback_callback=feedback), SERVICE_CALL_TIMEOUT
         )
@@ -139,6 +147,7 @@ def action_goal(node, action_type, name: str, goal):
     client = ActionClient(node, action_type, name)
     try:
         assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+        _settle(node)
         feedback: list = []
         handle = spin_until(
             node,
@@ -149,6 +158,14 @@ def action_goal(node, action_type, name: str, goal):
         yield handle, feedback
     finally:
         client.destroy()
+
+
+def _settle(node) -> None:
+    """Spin ``node`` for DISCOVERY_SETTLE seconds (see the constant)."""
+    import time
+
+    end = time.monotonic() + DISCOVERY_SETTLE
+    spin_while(node, lambda: time.monotonic() < end, DISCOVERY_SETTLE + 1.0)
 
 
 def spin_while(node, condition, timeout: float) -> bool:

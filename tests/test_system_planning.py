@@ -172,30 +172,20 @@ def test_rearrange_reports_a_dead_motion_planner(launch, client_node, tmp_path):
 
 
 def test_rearrange_cancel_between_steps(launch, client_node, tmp_path):
-    from harness import spin_until, spin_while
-    from rclpy.action import ActionClient
+    from harness import action_goal, spin_until, spin_while
 
     launch("sdar_task_planner", "task_planner_node", output_dir=str(tmp_path))
     launch("sdar_motion_planner", "motion_planner_node")
     start, goal = arrangements(running_example())
-    client = ActionClient(client_node, Rearrange, "/sdar/rearrange")
-    try:
-        assert client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
-        steps_seen = []
-        handle = spin_until(
-            client_node,
-            client.send_goal_async(
-                Rearrange.Goal(goal=goal, start=start, allow_fallbacks=True),
-                feedback_callback=lambda f: steps_seen.append(f.feedback.step_index),
-            ),
-            30.0,
-        )
-        assert handle.accepted
+    with action_goal(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(goal=goal, start=start, allow_fallbacks=True),
+    ) as (handle, feedback):
         # Cancel as soon as the first step is being planned.
-        assert spin_while(client_node, lambda: not steps_seen, 30.0), "no feedback within 30 s"
+        assert spin_while(client_node, lambda: not feedback, 30.0), "no feedback within 30 s"
         spin_until(client_node, handle.cancel_goal_async(), 30.0)
         result = spin_until(client_node, handle.get_result_async(), REARRANGE_TIMEOUT).result
-    finally:
-        client.destroy()
     assert result.status == Rearrange.Result.CANCELED, result.message
     assert result.metrics.steps < result.metrics.step_lower_bound

@@ -105,6 +105,7 @@ def test_bridge_follows_trajectories_and_rejects_bad_ones(launch, client_node):
         StepSimulation,
         "/sdar/sim/step",
         StepSimulation.Request(command=StepSimulation.Request.STEP, steps=50),
+        attempts=1,  # stepping twice would advance the clock twice
     )
     assert stepped.success and stepped.sim_time == pytest.approx(paused.sim_time + 0.1, abs=1e-6)
     assert bridge.alive()
