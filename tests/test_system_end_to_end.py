@@ -115,6 +115,37 @@ def test_rearrange_executes_in_simulation(category, n, seed, launch, client_node
     assert all("execution" in step for step in plan["steps"])
 
 
+def test_swap_held_in_both_hands_executes_in_simulation(launch, client_node, tmp_path):
+    """Two objects trading places across the table: picked together, placed one at a time."""
+    import json
+
+    from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
+    from sdar_task_planner.instance_io import save_instance
+
+    objects = {
+        0: ObjectSpec(0, Shape.BOX, (0.04, 0.05, 0.06)),
+        1: ObjectSpec(1, Shape.CYLINDER, (0.044, 0.044, 0.05)),
+    }
+    a, b = Pose2(-0.17, -0.04, 0.0), Pose2(0.17, -0.12, 0.0)
+    inst = Instance("swap", "test", objects, {0: a, 1: b}, {0: b, 1: a})
+    path = tmp_path / "swap.yaml"
+    save_instance(inst, path)
+    _start_cell(launch, path)
+    seen = _observer(client_node)
+    result = run_action(
+        client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path), timeout=300.0
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    assert (result.metrics.steps, result.metrics.actions) == (1, 2)
+    spin_while(client_node, lambda: True, 1.0)
+    _assert_at_goal(inst, seen["latest"])
+    (step,) = json.loads((tmp_path / "executed.json").read_text())["steps"]
+    closes = [e["t"] for e in step["gripper_events"] if e["action"] == "close"]
+    opens = [e["t"] for e in step["gripper_events"] if e["action"] == "open" and e["t"] > 0]
+    assert len(closes) == 2 and closes[0] == closes[1]
+    assert len(opens) == 2 and opens[0] < opens[1]
+
+
 def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_node, tmp_path):
     """Bad goals are refused with messages; a planner killed mid-run fails the goal, no hang.
 

@@ -128,6 +128,40 @@ class StepResult:
         return self.trajectory.q[-1]
 
 
+class _StepBuilder:
+    """A step's trajectory and gripper events, built leg by leg.
+
+    Every leg is collision-checked against the planner's scene as it stands when the leg
+    is added.
+    """
+
+    def __init__(self, planner: MotionPlanner, q: np.ndarray, events: list[GripperEvent]):
+        self.planner, self.q, self.events = planner, q, list(events)
+        self.parts: list[TimedTrajectory] = []
+
+    def leg(self, target: np.ndarray, *, direct: bool) -> bool:
+        """Move to ``target`` (straight only when ``direct``, else OMPL); False if blocked."""
+        path = self.planner._path(self.q, target, direct_only=direct)
+        timed = None if path is None else self.planner._timed_checked(path)
+        if timed is None:
+            return False
+        self.parts.append(timed)
+        self.q = target
+        return True
+
+    def gripper(self, action: str, options: Mapping[str, ArmOption]) -> None:
+        """Close on (or open around) each option's object, both arms at rest."""
+        t = sum(p.duration for p in self.parts)
+        for arm, opt in options.items():
+            width = opt.grasp.width if action == "close" else opt.grasp.opening
+            self.events.append(GripperEvent(t, arm, action, opt.object_id, width))
+        opts = self.planner.options
+        self.parts.append(hold(self.q, opts.gripper_time, opts.dt))
+
+    def result(self) -> tuple[TimedTrajectory, list[GripperEvent]]:
+        return concatenate(self.parts), self.events
+
+
 class MotionPlanner:
     """SDAR-M for one cell and one set of objects."""
 
@@ -547,7 +581,7 @@ class MotionPlanner:
     ) -> bool:
         order = self._sequential_order(options, current)
         if order is None:
-            return False
+            return self._swap_order(options, current, q_start) is not None
         first, second = order
         if not self._key_configurations_free(
             {first: options[first]}, current, q_start, idle="retract"
@@ -657,76 +691,148 @@ class MotionPlanner:
         idle: str = "stay",
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
         """The six synchronous phases (optionally preceded by ARMUNTANGLE)."""
-        parts: list[TimedTrajectory] = []
         openings = {a: o.grasp.opening for a, o in options.items()}
         # Pre-shape: each acting gripper opens to its grasp opening as the step starts;
         # the plan checker models the fingers there from that event on, and so does this.
-        events = [
-            GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening) for a, o in options.items()
-        ]
+        steps = _StepBuilder(self, q_start, self._pre_shape(options))
         transit = {a: openings.get(a, self.openings[a]) for a in ARMS}
-        q = q_start
         self._scene_state(current, openings=transit)
-        if untangle:
-            safe = self.cell.retract_q
-            path = self._path(q, safe)
-            timed = None if path is None else self._timed_checked(path)
-            if timed is None:
-                return None
-            parts.append(timed)
-            q = safe
+        if untangle and not steps.leg(self.cell.retract_q, direct=False):
+            return None
         lifted = {o.object_id for o in options.values()}
         after_pick = {i: p for i, p in current.items() if i not in lifted}
         placed = dict(after_pick)
         placed.update({o.object_id: o.to_pose for o in options.values()})
 
         def leg(target_stage: int, *, direct: bool) -> bool:
-            nonlocal q
             target = self._configs(options, target_stage, q_start, idle=idle)
-            path = self._path(q, target, direct_only=direct)
-            if path is None:
-                return False
-            timed = self._timed_checked(path)
-            if timed is None:
-                return False
-            parts.append(timed)
-            q = target
-            return True
+            return steps.leg(target, direct=direct)
 
-        def gripper(action: str) -> None:
-            t = sum(p.duration for p in parts)
-            for arm, opt in options.items():
-                width = opt.grasp.width if action == "close" else opt.grasp.opening
-                events.append(GripperEvent(t, arm, action, opt.object_id, width))
-            parts.append(hold(q, self.options.gripper_time, self.options.dt))
-
-        if not leg(0, direct=False):
+        if not leg(0, direct=False) or not leg(1, direct=True):
             return None
-        self._scene_state(current, openings=transit)
-        if not leg(1, direct=True):
-            return None
-        gripper("close")
+        steps.gripper("close", options)
         self._scene_state(after_pick, held=options, openings=transit)
         if not leg(0, direct=True) or not leg(2, direct=False) or not leg(3, direct=True):
             return None
-        gripper("open")
+        steps.gripper("open", options)
         self._scene_state(placed, openings=transit)
         if not leg(2, direct=True):
             return None
-        return concatenate(parts), events
+        return steps.result()
+
+    @staticmethod
+    def _pre_shape(options: Mapping[str, ArmOption]) -> list[GripperEvent]:
+        return [
+            GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening) for a, o in options.items()
+        ]
 
     def _sequential(
         self, options: dict[str, ArmOption], current: Mapping[int, Pose2], q_start: np.ndarray
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
-        """One arm acts while the other waits at retract, then the other (Alg. 2 l. 17-20)."""
+        """One arm acts while the other waits at retract, then the other (Alg. 2 l. 17-20).
+
+        A swap (each target under the other arm's object) cannot go one arm after the
+        other; it is picked by both arms together and placed one arm at a time instead.
+        """
         order = self._sequential_order(options, current)
         if order is None:
-            return None
+            order = self._swap_order(options, current, q_start)
+            return None if order is None else self._swap_in_hand(options, current, q_start, order)
         saved_openings = dict(self.openings)
         try:
             return self._sequential_halves(options, current, q_start, order)
         finally:
             self.openings = saved_openings  # plan_step records the openings on success
+
+    def _arm_stages(
+        self, options: Mapping[str, ArmOption], stages: Mapping[str, int | None]
+    ) -> np.ndarray:
+        """12 joints, each arm at key configuration ``stages[arm]`` (None: retract)."""
+        q = np.empty(12)
+        for k, arm in enumerate(ARMS):
+            stage = stages[arm]
+            q[6 * k : 6 * k + 6] = self.cell.retract if stage is None else options[arm].q[stage]
+        return q
+
+    def _swap_order(
+        self, options: Mapping[str, ArmOption], current: Mapping[int, Pose2], q_start
+    ) -> tuple[str, str] | None:
+        """Placing order of a swap held in both hands whose key configurations are free.
+
+        Both arms pick and lift together; the first places while the second holds its
+        object at retract, then the first waits at retract while the second places.
+        """
+        openings = {a: o.grasp.opening for a, o in options.items()}
+        lifted = {o.object_id for o in options.values()}
+        after_pick = {i: p for i, p in current.items() if i not in lifted}
+        self._scene_state(current, openings=openings)
+        if any(self.scene.in_collision(self._configs(options, s, q_start)) for s in (0, 1)):
+            return None
+        self._scene_state(after_pick, held=options)
+        if self.scene.in_collision(self._configs(options, 0, q_start)):
+            return None
+        for first, second in (("left", "right"), ("right", "left")):
+            self._scene_state(after_pick, held=options)
+            if any(
+                self.scene.in_collision(self._arm_stages(options, {first: s, second: None}))
+                for s in (2, 3)
+            ):
+                continue
+            placed = dict(after_pick)
+            placed[options[first].object_id] = options[first].to_pose
+            self._scene_state(placed, held={second: options[second]}, openings=openings)
+            if any(
+                self.scene.in_collision(self._arm_stages(options, {first: None, second: s}))
+                for s in (2, 3)
+            ):
+                continue
+            return first, second
+        return None
+
+    def _swap_in_hand(
+        self,
+        options: Mapping[str, ArmOption],
+        current: Mapping[int, Pose2],
+        q_start: np.ndarray,
+        order: tuple[str, str],
+    ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
+        """A swap: pick both, lift, place one arm at a time (see :meth:`_swap_order`)."""
+        first, second = order
+        openings = {a: o.grasp.opening for a, o in options.items()}
+        steps = _StepBuilder(self, q_start, self._pre_shape(options))
+        lifted = {o.object_id for o in options.values()}
+        placed = {i: p for i, p in current.items() if i not in lifted}
+
+        def both(stage: int) -> np.ndarray:
+            return self._configs(options, stage, q_start)
+
+        def at(first_stage: int | None, second_stage: int | None) -> np.ndarray:
+            return self._arm_stages(options, {first: first_stage, second: second_stage})
+
+        self._scene_state(current, openings=openings)
+        if not steps.leg(both(0), direct=False) or not steps.leg(both(1), direct=True):
+            return None
+        steps.gripper("close", options)
+        self._scene_state(placed, held=options)
+        if not steps.leg(both(0), direct=True):
+            return None
+        if not steps.leg(at(2, None), direct=False) or not steps.leg(at(3, None), direct=True):
+            return None
+        steps.gripper("open", {first: options[first]})
+        placed[options[first].object_id] = options[first].to_pose
+        self._scene_state(placed, held={second: options[second]}, openings=openings)
+        if not (
+            steps.leg(at(2, None), direct=True)
+            and steps.leg(at(None, 2), direct=False)
+            and steps.leg(at(None, 3), direct=True)
+        ):
+            return None
+        steps.gripper("open", {second: options[second]})
+        placed[options[second].object_id] = options[second].to_pose
+        self._scene_state(placed, openings=openings)
+        if not steps.leg(at(None, 2), direct=True):
+            return None
+        return steps.result()
 
     def _sequential_halves(self, options, current, q_start, order):
         parts, events = [], []

@@ -148,3 +148,32 @@ def test_unreachable_goal_names_the_object(cell):
     res = planner.plan_step(plan, start, goal, cell.home_q)
     assert res.status is StepStatus.NO_FEASIBLE_GRASP
     assert "object 0 unreachable" in res.message
+
+
+def test_swap_across_the_table_is_held_in_both_hands(cell):
+    """Two objects trading places across the table, their paths crossing: the arms cannot
+    place at the same time, but both pick together and place one after the other, so the
+    swap still takes one step and two actions, no buffer."""
+    from sdar_task_planner.arrangement import Instance
+
+    objects = {
+        0: ObjectSpec(0, Shape.BOX, (0.04, 0.05, 0.06)),
+        1: ObjectSpec(1, Shape.CYLINDER, (0.044, 0.044, 0.05)),
+    }
+    a, b = Pose2(-0.17, -0.04, 0.0), Pose2(0.17, -0.12, 0.0)
+    inst = Instance("swap", "test", objects, {0: a, 1: b}, {0: b, 1: a})
+    result = plan_instance(inst, cell, seed=0)
+    assert result.success, result.message
+    doc = json.loads(json.dumps(result.document(inst, cell)))
+    validate_plan(inst, doc, cell)
+    assert doc["metrics"]["steps"] == 1 and doc["metrics"]["actions"] == 2
+    assert doc["metrics"]["buffer_actions"] == 0
+    (step,) = doc["steps"]
+    assert step["mode"] == "sequential"
+    events = step["gripper_events"]
+    closes = [e for e in events if e["action"] == "close"]
+    opens = [e for e in events if e["action"] == "open" and e["t"] > 0]
+    assert len(closes) == 2 and closes[0]["t"] == closes[1]["t"]  # picked together
+    assert len(opens) == 2 and opens[0]["t"] < opens[1]["t"]  # placed one at a time
+    for oid, pose in result.final.items():
+        assert pose.close_to(inst.goal[oid], position_tol=1e-9, angle_tol=1e-9)
