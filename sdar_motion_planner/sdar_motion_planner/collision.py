@@ -22,9 +22,11 @@ from .cell import Cell
 from .kinematic_tree import Geom, KinematicTree, build_tree, capsule_frame
 from .urdf import tree_to_urdf
 
-# Each object's collision shape starts this far [m] above its base (plus the scene's
-# margin), so that an object resting on the table — or held right above it — does not
-# count as touching it. Its top stays where the real top is.
+# Each object's collision shape starts this far [m] above its base, so that an object
+# resting on the table — or held right on it — does not count as touching it. Its top
+# stays where the real top is. Object–table pairs are checked without the scene's margin
+# (a held object is put down on the table); every other pair of an object keeps it, the
+# bottom face included (a held object carried over another).
 OBJECT_BASE_GAP = 0.001
 
 
@@ -88,7 +90,7 @@ class CollisionScene:
         }
         self.q_full = pin.neutral(self.model)
         self.geom_model = pin.GeometryModel()
-        self._gap = OBJECT_BASE_GAP + margin
+        self._gap = OBJECT_BASE_GAP
         # The shape's centre sits gap/2 above the object's centre (the base is trimmed).
         self._shape_offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5 * self._gap]))
         self._groups: dict[int, tuple[str, str | None, str]] = {}  # gid -> (group, arm, link)
@@ -105,8 +107,9 @@ class CollisionScene:
         self._build_pairs()
         self.geom_data = pin.GeometryData(self.geom_model)
         self.margin = margin
-        for request in self.geom_data.collisionRequests:
-            request.security_margin = margin
+        for (a, b), k in self.pair_index.items():
+            on_table = {self._groups[a][0], self._groups[b][0]} == {"object", "table"}
+            self.geom_data.collisionRequests[k].security_margin = 0.0 if on_table else margin
         # Broad phase over the geometry AABBs; it honours the active-pair mask. With ~35
         # geometries, testing every AABB pair (Coal's naive manager) beats maintaining a
         # dynamic AABB tree: 2x the checks per second on the micro-benchmark's scene.

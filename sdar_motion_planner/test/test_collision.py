@@ -75,6 +75,23 @@ def test_held_box_hitting_a_standing_box_collides(cell):
     assert scene.in_collision_batch(path).tolist() == [scene.in_collision(q) for q in path]
 
 
+def test_margin_applies_under_a_held_object_but_not_to_the_table(cell):
+    """A planner's margin keeps a held box's bottom face clear of what it is carried over;
+    the box may still be set down on the table."""
+    for margin, over_hits in ((0.0, False), (0.005, True)):
+        scene = CollisionScene(cell, {0: BOX, 1: TALL}, margin=margin)
+        scene.set_object_poses({0: Pose2(0.0, 0.1, 0.0), 1: Pose2(0.0, -0.1, 0.0)})
+        grasp = _reach(cell, "left", 0.0, 0.1, 0.04)
+        scene.set_fingers("left", 0.04)
+        tcp = scene.tcp_pose(np.concatenate([grasp, cell.home]), "left")
+        scene.attach("left", 0, np.linalg.inv(tcp) @ object_transform(BOX, Pose2(0.0, 0.1, 0.0)))
+        # The box's bottom (4 cm below the TCP) 2 mm above the tall box's top (8 cm).
+        over = _reach(cell, "left", 0.0, -0.1, 0.08 + 0.002 + 0.04, seed=grasp)
+        assert scene.in_collision(np.concatenate([over, cell.home])) is over_hits
+        # Put down where it was picked (its bottom on the table): free with any margin.
+        assert not scene.in_collision(np.concatenate([grasp, cell.home]))
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_broad_phase_matches_exhaustive_pairs(cell, seed):
     rng = np.random.default_rng(seed)
