@@ -13,6 +13,7 @@ plan again), then sequential single-arm execution; then the next candidate.
 from __future__ import annotations
 
 import enum
+import itertools
 import logging
 import time
 from collections.abc import Mapping
@@ -247,30 +248,37 @@ class MotionPlanner:
         ik_time = motion_time = 0.0
         reasons = []
         candidates = list(task_plan.candidates)
-        # Pass 1 looks for a synchronous pair over every candidate (selection is cheap);
-        # pass 2 lets the rest fall back to sequential pairs and single-object steps.
+        # Pass 1 looks for synchronous motion (ARMUNTANGLE allowed) over every candidate;
+        # only then does pass 2 let them fall back to one arm at a time (sequential pairs,
+        # swaps placed one arm after the other) and to single-object steps — the fallbacks
+        # cost execution time, another candidate often does not.
+        fallbacks = self.options.allow_fallbacks
+        together = (Mode.SYNCHRONOUS, Mode.UNTANGLED) if fallbacks else (Mode.SYNCHRONOUS,)
         passes = [(candidates, False)]
-        if self.options.allow_fallbacks:
+        if fallbacks:
             extra = self._single_arm_candidates(candidates, current, goal)
             passes.append((candidates + extra, True))
-        planned: set[int] = set()  # candidates whose pairs already went to motion planning
+        tried: dict[int, list[dict[str, ArmOption]]] = {}  # pass-1 pairs that did not plan
         attempts = [(i, c, seq) for cands, seq in passes for i, c in enumerate(cands)]
         for index, candidate, sequential in attempts:
-            if index in planned:
-                continue
-            t0 = time.perf_counter()
-            pairs, why = self._select(
-                candidate, current, goal, q_start, allow_sequential=sequential
-            )
-            ik_time += time.perf_counter() - t0
-            if not pairs:
-                if sequential or not self.options.allow_fallbacks:
-                    reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
-                continue
-            planned.add(index)
+            if sequential and index in tried:
+                pairs, modes = tried[index], (Mode.SEQUENTIAL,)
+            else:
+                t0 = time.perf_counter()
+                pairs, why = self._select(
+                    candidate, current, goal, q_start, allow_sequential=sequential
+                )
+                ik_time += time.perf_counter() - t0
+                modes = (*together, Mode.SEQUENTIAL) if sequential else together
+                if not pairs:
+                    if sequential or not fallbacks:
+                        reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
+                    continue
+                if not sequential:
+                    tried[index] = pairs
             t0 = time.perf_counter()
             for options in pairs:
-                result = self._plan_motion(options, current, q_start)
+                result = self._plan_motion(options, current, q_start, modes)
                 if result is not None:
                     motion_time += time.perf_counter() - t0
                     for arm, opt in result.options.items():
@@ -622,31 +630,22 @@ class MotionPlanner:
         options: dict[str, ArmOption],
         current: Mapping[int, Pose2],
         q_start: npt.NDArray[np.float64],
+        modes: tuple[Mode, ...],
     ) -> StepResult | None:
-        attempts = [(Mode.SYNCHRONOUS, False)]
-        if self.options.allow_fallbacks:
-            attempts += [(Mode.UNTANGLED, True)]
+        """The first of ``modes`` that plans ``options``, as a step result (None: none)."""
         idle = "retract" if len(options) == 1 else "stay"  # one object left: other arm retracts
-        for mode, untangle in attempts:
-            plan = self._phases(options, current, q_start, untangle=untangle, idle=idle)
+        for mode in modes:
+            if mode is Mode.SEQUENTIAL:
+                plan = self._sequential(options, current, q_start) if len(options) == 2 else None
+            else:
+                untangle = mode is Mode.UNTANGLED
+                plan = self._phases(options, current, q_start, untangle=untangle, idle=idle)
             if plan is not None:
                 traj, events = plan
                 return StepResult(
                     StepStatus.SUCCESS,
                     "",
                     mode=mode,
-                    options=options,
-                    trajectory=traj,
-                    gripper_events=events,
-                )
-        if self.options.allow_fallbacks and len(options) == 2:
-            plan = self._sequential(options, current, q_start)
-            if plan is not None:
-                traj, events = plan
-                return StepResult(
-                    StepStatus.SUCCESS,
-                    "",
-                    mode=Mode.SEQUENTIAL,
                     options=options,
                     trajectory=traj,
                     gripper_events=events,
@@ -691,14 +690,8 @@ class MotionPlanner:
         idle: str = "stay",
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
         """The six synchronous phases (optionally preceded by ARMUNTANGLE)."""
-        openings = {a: o.grasp.opening for a, o in options.items()}
-        # Pre-shape: each acting gripper opens to its grasp opening as the step starts;
-        # the plan checker models the fingers there from that event on, and so does this.
-        steps = _StepBuilder(self, q_start, self._pre_shape(options))
-        transit = {a: openings.get(a, self.openings[a]) for a in ARMS}
-        self._scene_state(current, openings=transit)
-        if untangle and not steps.leg(self.cell.retract_q, direct=False):
-            return None
+        steps = _StepBuilder(self, q_start, [])
+        transit = {a: options[a].grasp.opening if a in options else self.openings[a] for a in ARMS}
         lifted = {o.object_id for o in options.values()}
         after_pick = {i: p for i, p in current.items() if i not in lifted}
         placed = dict(after_pick)
@@ -708,7 +701,10 @@ class MotionPlanner:
             target = self._configs(options, target_stage, q_start, idle=idle)
             return steps.leg(target, direct=direct)
 
-        if not leg(0, direct=False) or not leg(1, direct=True):
+        above_pick = self._configs(options, 0, q_start, idle=idle)
+        if not self._transit_pre_shaped(steps, options, current, above_pick, untangle=untangle):
+            return None
+        if not leg(1, direct=True):
             return None
         steps.gripper("close", options)
         self._scene_state(after_pick, held=options, openings=transit)
@@ -720,11 +716,57 @@ class MotionPlanner:
             return None
         return steps.result()
 
-    @staticmethod
-    def _pre_shape(options: Mapping[str, ArmOption]) -> list[GripperEvent]:
-        return [
-            GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening) for a, o in options.items()
-        ]
+    def _transit_pre_shaped(
+        self,
+        steps: _StepBuilder,
+        options: Mapping[str, ArmOption],
+        on_table: Mapping[int, Pose2],
+        target: np.ndarray,
+        *,
+        untangle: bool = False,
+    ) -> bool:
+        """Transit to ``target`` (via retract when ``untangle``), the grippers pre-shaped.
+
+        Each acting gripper opens to its grasp opening: as the step starts when that is
+        free for every mix of old and new openings (the grippers do not move in step, and
+        the plan checker tries each event in turn), else on arrival, both arms at rest.
+        """
+        old = dict(self.openings)
+        new = {a: options[a].grasp.opening if a in options else old[a] for a in ARMS}
+        early = self._openings_free(steps.q, on_table, old, new)
+        if early:
+            steps.events += [
+                GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening)
+                for a, o in options.items()
+            ]
+        self._scene_state(on_table, openings=new if early else old)
+        if untangle and not steps.leg(self.cell.retract_q, direct=False):
+            return False
+        if not steps.leg(target, direct=False):
+            return False
+        if not early:
+            if not self._openings_free(steps.q, on_table, old, new):
+                return False
+            steps.gripper("open", options)
+        self._scene_state(on_table, openings=new)
+        return True
+
+    def _openings_free(
+        self,
+        q: np.ndarray,
+        on_table: Mapping[int, Pose2],
+        old: Mapping[str, float],
+        new: Mapping[str, float],
+    ) -> bool:
+        """True when ``q`` is collision-free for every mix of old and new finger openings."""
+        moving = [a for a in ARMS if abs(old[a] - new[a]) > 1e-9]
+        for mix in itertools.product((False, True), repeat=len(moving)):
+            openings = dict(old)
+            openings.update({a: new[a] for a, use_new in zip(moving, mix, strict=True) if use_new})
+            self._scene_state(on_table, openings=openings)
+            if self.scene.in_collision(q):
+                return False
+        return True
 
     def _sequential(
         self, options: dict[str, ArmOption], current: Mapping[int, Pose2], q_start: np.ndarray
@@ -799,7 +841,7 @@ class MotionPlanner:
         """A swap: pick both, lift, place one arm at a time (see :meth:`_swap_order`)."""
         first, second = order
         openings = {a: o.grasp.opening for a, o in options.items()}
-        steps = _StepBuilder(self, q_start, self._pre_shape(options))
+        steps = _StepBuilder(self, q_start, [])
         lifted = {o.object_id for o in options.values()}
         placed = {i: p for i, p in current.items() if i not in lifted}
 
@@ -809,8 +851,9 @@ class MotionPlanner:
         def at(first_stage: int | None, second_stage: int | None) -> np.ndarray:
             return self._arm_stages(options, {first: first_stage, second: second_stage})
 
-        self._scene_state(current, openings=openings)
-        if not steps.leg(both(0), direct=False) or not steps.leg(both(1), direct=True):
+        if not self._transit_pre_shaped(steps, options, current, both(0)):
+            return None
+        if not steps.leg(both(1), direct=True):
             return None
         steps.gripper("close", options)
         self._scene_state(placed, held=options)

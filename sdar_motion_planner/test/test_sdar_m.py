@@ -177,3 +177,13 @@ def test_swap_across_the_table_is_held_in_both_hands(cell):
     assert len(opens) == 2 and opens[0]["t"] < opens[1]["t"]  # placed one at a time
     for oid, pose in result.final.items():
         assert pose.close_to(inst.goal[oid], position_tol=1e-9, angle_tol=1e-9)
+
+
+def test_pre_shaping_is_checked_for_each_gripper_alone(cell):
+    """M12-s1 ends a step with the two grippers side by side; the next step's pre-shape
+    widens one while the other still has its old opening — the checker tries that mix,
+    so the planner must (it pre-shapes on arrival above the objects instead)."""
+    inst = generate("M", 12, 1, cell.tabletop)
+    result = plan_instance(inst, cell, seed=1)
+    assert result.success, result.message
+    validate_plan(inst, json.loads(json.dumps(result.document(inst, cell))), cell)
