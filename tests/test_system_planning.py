@@ -58,7 +58,12 @@ def test_plan_motion_between_two_processes(launch, client_node):
         DualArmMotion.SEQUENTIAL,
     )
     moved = {motion.left.object_id, motion.right.object_id} - {-1}
-    assert moved == {7, 8}  # SDAR-T's first candidate: the two independent objects
+    # One of SDAR-T's candidates, the one named: two objects moved together (synchronous
+    # motion is tried on every candidate before any falls back).
+    chosen = plan.candidates[resp.chosen_candidate]
+    assert moved == {chosen.left.object_id, chosen.right.object_id} - {-1}
+    assert len(moved) == 2
+    assert motion.sub_task.left.object_id == chosen.left.object_id
     closes = [e for e in motion.gripper_events if e.action == e.CLOSE]
     assert {e.object_id for e in closes} == moved
     after = {o.id: o.pose for o in resp.arrangement_after.objects}
