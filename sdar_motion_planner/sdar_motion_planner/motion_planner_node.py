@@ -38,6 +38,7 @@ class MotionPlannerNodeParams:
     buffer_candidates: int
     ompl_timeout: float
     collision_margin: float
+    together_budget: float
 
 
 def declare_params(node: Node) -> MotionPlannerNodeParams:
@@ -69,6 +70,14 @@ def declare_params(node: Node) -> MotionPlannerNodeParams:
         collision_margin=float(
             declare("collision_margin", 0.003, "Clearance [m] every planned state keeps.")
         ),
+        together_budget=float(
+            declare(
+                "together_budget",
+                1.5,
+                "Time [s] into a step after which no further candidate is tried for "
+                "synchronous motion before the fallbacks.",
+            )
+        ),
     )
 
 
@@ -84,6 +93,7 @@ class MotionPlannerNode(Node):
             approach_angles=self.params.approach_angles,
             buffer_candidates=self.params.buffer_candidates,
             collision_margin=self.params.collision_margin,
+            together_budget=self.params.together_budget,
             path=PathOptions(resolution=0.01, timeout=self.params.ompl_timeout),
         )
         self._planners: dict[frozenset, MotionPlanner] = {}

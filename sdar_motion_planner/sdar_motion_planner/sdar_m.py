@@ -67,6 +67,8 @@ class MotionOptions:
         collision_margin: clearance [m] every planned state keeps (the checker's is 0).
         dt: trajectory sample period [s].
         allow_fallbacks: use ARMUNTANGLE and sequential mode.
+        together_budget: time [s] into a step after which no further candidate is tried
+            for synchronous motion before the fallbacks (the first one always is).
         path: path-planning options.
     """
 
@@ -78,6 +80,7 @@ class MotionOptions:
     collision_margin: float = 0.003
     dt: float = 0.01
     allow_fallbacks: bool = True
+    together_budget: float = 1.5
     path: PathOptions = field(default_factory=lambda: PathOptions(resolution=0.01))
 
 
@@ -248,10 +251,10 @@ class MotionPlanner:
         ik_time = motion_time = 0.0
         reasons = []
         candidates = list(task_plan.candidates)
-        # Pass 1 looks for synchronous motion (ARMUNTANGLE allowed) over every candidate;
-        # only then does pass 2 let them fall back to one arm at a time (sequential pairs,
-        # swaps placed one arm after the other) and to single-object steps — the fallbacks
-        # cost execution time, another candidate often does not.
+        # Pass 1 looks for synchronous motion (ARMUNTANGLE allowed) over every candidate,
+        # within together_budget; only then does pass 2 let them fall back to one arm at a
+        # time (sequential pairs, swaps placed one arm after the other) and to single-object
+        # steps — the fallbacks cost execution time, another candidate often does not.
         fallbacks = self.options.allow_fallbacks
         together = (Mode.SYNCHRONOUS, Mode.UNTANGLED) if fallbacks else (Mode.SYNCHRONOUS,)
         passes = [(candidates, False)]
@@ -261,6 +264,9 @@ class MotionPlanner:
         tried: dict[int, list[dict[str, ArmOption]]] = {}  # pass-1 pairs that did not plan
         attempts = [(i, c, seq) for cands, seq in passes for i, c in enumerate(cands)]
         for index, candidate, sequential in attempts:
+            late = time.perf_counter() - t_all > self.options.together_budget
+            if not sequential and tried and fallbacks and late:
+                continue  # on to the fallbacks: the others get all modes there
             if sequential and index in tried:
                 pairs, modes = tried[index], (Mode.SEQUENTIAL,)
             else:
