@@ -84,13 +84,13 @@ def call_service(
     matching its response reader ("failed to send response (timeout)").
     """
     clients = node.__dict__.setdefault("_sdar_clients", {})
-    if name not in clients:
-        client = node.create_client(srv_type, name)
-        assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
-        _settle(node)
-        clients[name] = client
+    new = name not in clients
+    if new:
+        clients[name] = node.create_client(srv_type, name)
     client = clients[name]
     assert client.wait_for_service(timeout_sec=NODE_START_TIMEOUT), f"{name} never appeared"
+    if new:
+        _settle(node)
     for _ in range(attempts - 1):
         future = client.call_async(request)
         if _spin_future(node, future, timeout):

@@ -45,6 +45,20 @@ def _sim(launch, *, real_time_factor=2.0):
     )
 
 
+def _execute(client_node, motion):
+    """Run one ExecuteDualArmMotion goal; returns its result and the feedback received."""
+    feedback: list = []
+    res = run_action(
+        client_node,
+        ExecuteDualArmMotion,
+        "/sdar/execute_motion",
+        ExecuteDualArmMotion.Goal(motion=motion),
+        timeout=EXECUTION_TIMEOUT,
+        feedback=lambda f: feedback.append(f.feedback),
+    )
+    return res, feedback
+
+
 def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_node):
     """A whole dual-arm pick-and-place through the shim puts both objects on their goals."""
     _, result, motion = _planned_first_step()
@@ -55,15 +69,7 @@ def test_shim_executes_a_planned_step_on_the_simulated_drivers(launch, client_no
         Arrangement, "/sdar/objects", lambda m: objects.__setitem__("latest", m), 10
     )
     assert spin_while(client_node, lambda: "latest" not in objects, NODE_START_TIMEOUT)
-    feedback = []
-    res = run_action(
-        client_node,
-        ExecuteDualArmMotion,
-        "/sdar/execute_motion",
-        ExecuteDualArmMotion.Goal(motion=motion),
-        timeout=EXECUTION_TIMEOUT,
-        feedback=lambda f: feedback.append(f.feedback),
-    )
+    res, feedback = _execute(client_node, motion)
     assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
     assert feedback and max(f.progress for f in feedback) > 0.9
     # Tracking error as the shim sees it (measurement time-aligned): UR-like tolerances.
@@ -154,15 +160,7 @@ def test_a_driver_slowed_by_speed_scaling_is_followed(launch, client_node):
             attempts=3,
         )
         assert res.success, res.message
-    feedback = []
-    res = run_action(
-        client_node,
-        ExecuteDualArmMotion,
-        "/sdar/execute_motion",
-        ExecuteDualArmMotion.Goal(motion=motion),
-        timeout=EXECUTION_TIMEOUT,
-        feedback=lambda f: feedback.append(f.feedback),
-    )
+    res, feedback = _execute(client_node, motion)
     assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
     assert any(f.left_speed_scaling == pytest.approx(0.5) for f in feedback)
     assert max(f.max_tracking_error for f in feedback) < 0.05
@@ -180,13 +178,7 @@ def test_a_driver_that_rejects_or_stops_is_reported(launch, client_node):
     stale = launch(
         "sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True, start_delay=-100.0
     )
-    res = run_action(
-        client_node,
-        ExecuteDualArmMotion,
-        "/sdar/execute_motion",
-        ExecuteDualArmMotion.Goal(motion=motion),
-        timeout=EXECUTION_TIMEOUT,
-    )
+    res, _ = _execute(client_node, motion)
     assert res.error_code in (
         ExecuteDualArmMotion.Result.PATH_TOLERANCE_VIOLATED,
         ExecuteDualArmMotion.Result.GOAL_TOLERANCE_VIOLATED,

@@ -139,8 +139,9 @@ class _StepBuilder:
     is added.
     """
 
-    def __init__(self, planner: MotionPlanner, q: np.ndarray, events: list[GripperEvent]):
-        self.planner, self.q, self.events = planner, q, list(events)
+    def __init__(self, planner: MotionPlanner, q: np.ndarray):
+        self.planner, self.q = planner, q
+        self.events: list[GripperEvent] = []
         self.parts: list[TimedTrajectory] = []
 
     def leg(self, target: np.ndarray, *, direct: bool) -> bool:
@@ -578,17 +579,30 @@ class MotionPlanner:
         *,
         idle: str = "stay",
     ) -> bool:
-        self._scene_state(current, openings={a: o.grasp.opening for a, o in options.items()})
-        if any(
-            self.scene.in_collision(self._configs(options, s, q_start, idle=idle)) for s in (0, 1)
-        ):
+        def at(stages):
+            return (self._configs(options, s, q_start, idle=idle) for s in stages)
+
+        if not self._all_free(at((0, 1)), current, openings=self._grasp_openings(options)):
             return False
         lifted = {o.object_id for o in options.values()}
-        self._scene_state({i: p for i, p in current.items() if i not in lifted}, held=options)
-        return not any(
-            self.scene.in_collision(self._configs(options, s, q_start, idle=idle))
-            for s in (0, 1, 2, 3)
-        )
+        after_pick = {i: p for i, p in current.items() if i not in lifted}
+        return self._all_free(at((0, 1, 2, 3)), after_pick, held=options)
+
+    def _all_free(
+        self,
+        qs,
+        on_table: Mapping[int, Pose2],
+        *,
+        held: Mapping[str, ArmOption] | None = None,
+        openings: Mapping[str, float] | None = None,
+    ) -> bool:
+        """True when every configuration of ``qs`` is free in the given scene state."""
+        self._scene_state(on_table, held=held, openings=openings)
+        return not any(self.scene.in_collision(q) for q in qs)
+
+    def _grasp_openings(self, options: Mapping[str, ArmOption]) -> dict[str, float]:
+        """Each arm's finger opening once the acting ones are pre-shaped for ``options``."""
+        return {a: options[a].grasp.opening if a in options else self.openings[a] for a in ARMS}
 
     def _sequential_free(
         self, options: Mapping[str, ArmOption], current: Mapping[int, Pose2], q_start
@@ -696,8 +710,8 @@ class MotionPlanner:
         idle: str = "stay",
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
         """The six synchronous phases (optionally preceded by ARMUNTANGLE)."""
-        steps = _StepBuilder(self, q_start, [])
-        transit = {a: options[a].grasp.opening if a in options else self.openings[a] for a in ARMS}
+        steps = _StepBuilder(self, q_start)
+        transit = self._grasp_openings(options)
         lifted = {o.object_id for o in options.values()}
         after_pick = {i: p for i, p in current.items() if i not in lifted}
         placed = dict(after_pick)
@@ -737,8 +751,7 @@ class MotionPlanner:
         free for every mix of old and new openings (the grippers do not move in step, and
         the plan checker tries each event in turn), else on arrival, both arms at rest.
         """
-        old = dict(self.openings)
-        new = {a: options[a].grasp.opening if a in options else old[a] for a in ARMS}
+        old, new = dict(self.openings), self._grasp_openings(options)
         early = self._openings_free(steps.q, on_table, old, new)
         if early:
             steps.events += [
@@ -754,7 +767,7 @@ class MotionPlanner:
             if not self._openings_free(steps.q, on_table, old, new):
                 return False
             steps.gripper("open", options)
-        self._scene_state(on_table, openings=new)
+            self._scene_state(on_table, openings=new)
         return True
 
     def _openings_free(
@@ -769,8 +782,7 @@ class MotionPlanner:
         for mix in itertools.product((False, True), repeat=len(moving)):
             openings = dict(old)
             openings.update({a: new[a] for a, use_new in zip(moving, mix, strict=True) if use_new})
-            self._scene_state(on_table, openings=openings)
-            if self.scene.in_collision(q):
+            if not self._all_free([q], on_table, openings=openings):
                 return False
         return True
 
@@ -810,29 +822,23 @@ class MotionPlanner:
         Both arms pick and lift together; the first places while the second holds its
         object at retract, then the first waits at retract while the second places.
         """
-        openings = {a: o.grasp.opening for a, o in options.items()}
+        openings = self._grasp_openings(options)
         lifted = {o.object_id for o in options.values()}
         after_pick = {i: p for i, p in current.items() if i not in lifted}
-        self._scene_state(current, openings=openings)
-        if any(self.scene.in_collision(self._configs(options, s, q_start)) for s in (0, 1)):
+        together = (self._configs(options, s, q_start) for s in (0, 1))
+        if not self._all_free(together, current, openings=openings):
             return None
-        self._scene_state(after_pick, held=options)
-        if self.scene.in_collision(self._configs(options, 0, q_start)):
+        if not self._all_free([self._configs(options, 0, q_start)], after_pick, held=options):
             return None
         for first, second in (("left", "right"), ("right", "left")):
-            self._scene_state(after_pick, held=options)
-            if any(
-                self.scene.in_collision(self._arm_stages(options, {first: s, second: None}))
-                for s in (2, 3)
-            ):
+            first_places = (self._arm_stages(options, {first: s, second: None}) for s in (2, 3))
+            if not self._all_free(first_places, after_pick, held=options):
                 continue
             placed = dict(after_pick)
             placed[options[first].object_id] = options[first].to_pose
-            self._scene_state(placed, held={second: options[second]}, openings=openings)
-            if any(
-                self.scene.in_collision(self._arm_stages(options, {first: None, second: s}))
-                for s in (2, 3)
-            ):
+            second_places = (self._arm_stages(options, {first: None, second: s}) for s in (2, 3))
+            held = {second: options[second]}
+            if not self._all_free(second_places, placed, held=held, openings=openings):
                 continue
             return first, second
         return None
@@ -846,8 +852,8 @@ class MotionPlanner:
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
         """A swap: pick both, lift, place one arm at a time (see :meth:`_swap_order`)."""
         first, second = order
-        openings = {a: o.grasp.opening for a, o in options.items()}
-        steps = _StepBuilder(self, q_start, [])
+        openings = self._grasp_openings(options)
+        steps = _StepBuilder(self, q_start)
         lifted = {o.object_id for o in options.values()}
         placed = {i: p for i, p in current.items() if i not in lifted}
 

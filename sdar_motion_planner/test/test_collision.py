@@ -119,9 +119,11 @@ def test_broad_phase_matches_exhaustive_pairs_with_held_objects(cell, margin):
         for i in range(12)
     }
     scene = CollisionScene(cell, objects, margin=margin)
-    scene.set_object_poses(
-        {i: Pose2(-0.25 + 0.1 * (i % 6), -0.12 + 0.24 * (i // 6), 0.4 * i) for i in objects}
-    )
+
+    def layout(i, theta):
+        return Pose2(-0.25 + 0.1 * (i % 6), -0.12 + 0.24 * (i // 6), theta)
+
+    scene.set_object_poses({i: layout(i, 0.4 * i) for i in objects})
     held = np.eye(4)
     held[2, 3] = 0.06  # below the TCP, between the fingers
     scene.attach("left", 0, held)
@@ -134,13 +136,7 @@ def test_broad_phase_matches_exhaustive_pairs_with_held_objects(cell, margin):
         assert 0 < fast.sum() < len(qs)
         assert [scene.in_collision(q) for q in qs[:50]] == fast[:50].tolist()
         scene.detach("left")  # and again with one object back on the table
-        scene.set_object_poses(
-            {
-                i: Pose2(-0.25 + 0.1 * (i % 6), -0.12 + 0.24 * (i // 6), 0.0)
-                for i in objects
-                if i != 1
-            }
-        )
+        scene.set_object_poses({i: layout(i, 0.0) for i in objects if i != 1})
 
 
 def test_unknown_object_is_rejected(cell):
