@@ -354,6 +354,49 @@ class MotionPlanner:
         )
         return (0.5 * (g.x + c.x), 0.5 * (g.y + c.y)) if free else (g.x, g.y)
 
+    def _regraspable(
+        self,
+        oid: int,
+        targets: list[Pose2],
+        remaining: Mapping[int, Pose2],
+        extra: tuple[tuple[ObjectSpec, Pose2], ...],
+        goal: Mapping[int, Pose2],
+    ) -> list[Pose2]:
+        """Buffers first from which the object can be picked with a grasp its goal leaves free.
+
+        A grasp keeps its place on the object from pick to place, so an object whose
+        free grasps at a buffer are all blocked at its goal (by the objects at their
+        goals) could only go from buffer to buffer. Buffers where some grasp that is
+        free at the goal is also free are kept; when there is none, all are.
+        """
+        spec = self.objects[oid]
+        at_goals = {j: p for j, p in goal.items() if j != oid}
+        for_goal = [
+            g
+            for g in self._grasps[oid]
+            if fingers_clear(
+                self.cell, g, spec, goal[oid], objects=self.objects, neighbours=at_goals
+            )
+        ]
+        if not for_goal:
+            return targets
+        objects = dict(self.objects)
+        neighbours = dict(remaining)
+        for k, (other, pose) in enumerate(extra):
+            objects[-2 - k] = other
+            neighbours[-2 - k] = pose
+        neighbours.pop(oid, None)
+
+        def regraspable(pose: Pose2) -> bool:
+            return any(
+                fingers_clear(self.cell, g, spec, pose, objects=objects, neighbours=neighbours)
+                for g in for_goal
+            )
+
+        count = self.options.buffer_candidates
+        good = [t for t in targets if regraspable(t)]
+        return good[:count] if good else targets[:count]
+
     def _single_arm_candidates(
         self, candidates: list[SubTask], current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
     ) -> list[SubTask]:
@@ -510,12 +553,13 @@ class MotionPlanner:
                     limits=self.cell.tabletop,
                     near=self._buffer_near(oid, current, goal),
                     rng=self.rng,
-                    count=self.options.buffer_candidates,
+                    count=3 * self.options.buffer_candidates,
                     extra_occupied=extra,
                     goal_margin=self._finger_room,
                 )
                 if not targets:
                     return [], f"no free buffer for object {oid}"
+                targets = self._regraspable(oid, targets, remaining, extra, goal)
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))

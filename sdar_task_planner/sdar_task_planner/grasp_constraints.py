@@ -51,6 +51,7 @@ class GraspRoom:
         self._pairs: dict[tuple[int | float, ...], int] = {}
         self._reach: dict[ObjectSpec, float] = {}
         self._specs: dict[int, ObjectSpec] = {}
+        self._orders: dict[tuple, dict[int, frozenset[int]]] = {}
 
     def grasps(self, spec: ObjectSpec) -> tuple[GraspDirection, ...]:
         """The grasp set of an object (top-down)."""
@@ -345,6 +346,15 @@ def analyse(
             mask = room.blocked(objects[i], goal[i], objects[j], goal[j], close=True)
             if mask and all(mask >> g & 1 for g in free):
                 boxes_in.setdefault(j, set()).add(i)
+    # The goal order: j waits for i when j at its goal blocks the grasp i keeps for its
+    # placing (see goal_order).
+    unfinished_set = set(unfinished)
+    for i, later in goal_order(room, objects, goal).items():
+        if i not in unfinished_set:
+            continue
+        for j in later & unfinished_set:
+            if j != i and j not in make_room:
+                boxes_in.setdefault(j, set()).add(i)
     return GraspAnalysis(
         pick_blocked=pick_blocked,
         goal_boxed=goal_boxed,
@@ -356,9 +366,18 @@ def analyse(
 
 
 def _peel(
-    room: GraspRoom, objects: Mapping[int, ObjectSpec], poses: Mapping[int, Pose2]
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    poses: Mapping[int, Pose2],
+    *,
+    after: dict[int, frozenset[int]] | None = None,
 ) -> tuple[list[int], dict[int, frozenset[int]]]:
-    """Repeatedly remove an object with a free grasp; returns (removal order, stuck → blockers)."""
+    """Repeatedly remove an object with a free grasp; returns (removal order, stuck → blockers).
+
+    ``after`` (filled when given): for each removed object, the blockers, among all of
+    ``poses``, of the free grasp it was removed with that has the fewest (all removed
+    before it).
+    """
     remaining = dict(poses)
     order: list[int] = []
     progress = True
@@ -369,6 +388,12 @@ def _peel(
             close = [j for j in near[i] if j in remaining]
             per = room.blockers(objects, i, remaining[i], remaining, near=close)
             if per and not all(per):
+                if after is not None:
+                    full = room.blockers(objects, i, poses[i], poses, near=near[i])
+                    after[i] = min(
+                        (full[g] for g, b in enumerate(per) if not b),
+                        key=lambda s: (len(s), sorted(s)),
+                    )
                 order.append(i)
                 del remaining[i]
                 progress = True
@@ -377,6 +402,28 @@ def _peel(
         best = least_blocked(room.blockers(objects, i, remaining[i], remaining))
         stuck[i] = best if best is not None else frozenset()
     return order, stuck
+
+
+def goal_order(
+    room: GraspRoom, objects: Mapping[int, ObjectSpec], goal: Mapping[int, Pose2]
+) -> dict[int, frozenset[int]]:
+    """A placing order that keeps a goal grasp free for every object: i → objects placed after i.
+
+    Placing in the reverse of a peel of the goal arrangement leaves each object, when
+    it is placed, the grasp it was peeled with: the objects that block that grasp at
+    their goals come after it. Those precedences are acyclic by construction; the
+    task planner adds them to the dependency graph so that it never places an object
+    that takes the last goal grasp of one it cannot place first (two such objects wait
+    for each other forever otherwise). Objects the peel cannot remove get no entry
+    (:func:`check_grasp_room` refuses such goals).
+    """
+    key = tuple((i, p.x, p.y, p.theta, objects[i]) for i, p in sorted(goal.items()))
+    hit = room._orders.get(key)
+    if hit is None:
+        after: dict[int, frozenset[int]] = {}
+        _peel(room, objects, goal, after=after)
+        hit = room._orders[key] = after
+    return hit
 
 
 def _describe(stuck: Mapping[int, frozenset[int]], objects: Mapping[int, ObjectSpec]) -> str:
