@@ -2,10 +2,12 @@
 
 Each picture shows the table's workspace with every object's current footprint (filled, in
 the object's colour as in RViz and the viewer) and its goal outline (dashed), the dependency
-graph of that moment as arrows ``i → j`` (the goal of ``i`` overlaps ``j`` where it is: ``j``
-must leave first) — edges inside a cycle in that cycle's colour, grasp-room edges dashed
-when known — and, in a step's picture, what moved: a thick arrow from where each moved object
-was to where it went, buffer places marked. Works on task-only plans too (moves only).
+graph of that moment as arrows ``i → j`` (``j`` must leave first): footprint edges solid (the
+goal of ``i`` overlaps ``j`` where it is), grasp-room edges dashed (the open fingers at ``i``'s
+pick or goal need ``j`` gone — found from the cell's gripper as SDAR-T finds them), edges inside
+a cycle of either kind in that cycle's colour, objects that must make room ringed — and, in a
+step's picture, what moved: a thick arrow from where each moved object was to where it went,
+buffer places marked. Works on task-only plans too (moves only).
 """
 
 from __future__ import annotations
@@ -15,9 +17,20 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Instance, Pose2
+from sdar_task_planner.grasp_constraints import GraspRoom
 
-from .markers import CYCLE_COLOURS, EDGE_COLOUR, dependency_edges, footprint, object_colour
+from .markers import (
+    EDGE_COLOUR,
+    ROOM_EDGE_COLOUR,
+    cycle_colours,
+    dependency_edges,
+    edge_colour,
+    footprint,
+    object_colour,
+    room_only_edges,
+)
 
 FIGURE_SIZE = (6.4, 6.4)  # [in]
 DPI = 100
@@ -30,16 +43,24 @@ def _draw(
     poses: Mapping[int, Pose2],
     *,
     room_edges: Iterable[tuple[int, int]] = (),
+    grasp_room: GraspRoom | None = None,
+    margin: float = 0.005,
     moves: Iterable[Mapping[str, Any]] = (),
     workspace: Mapping[str, Any] | None = None,
     title: str = "",
 ) -> dict[str, int]:
-    """One picture on ``ax``; returns what it drew (edges, cycles, moves) for callers."""
+    """One picture on ``ax``; returns what it drew (edges, cycles, moves) for callers.
+
+    ``room_edges``: grasp-room edges known from elsewhere; with ``grasp_room`` those of this
+    arrangement are found too. ``margin`` [m]: the footprint clearance of the graph.
+    """
     from matplotlib.patches import FancyArrowPatch, Polygon
 
     objects, goal = instance.objects, instance.goal
-    graph, cycles = dependency_edges(objects, poses, goal)
-    colour_of = {v: CYCLE_COLOURS[k % len(CYCLE_COLOURS)] for k, c in enumerate(cycles) for v in c}
+    graph, cycles = dependency_edges(
+        objects, poses, goal, margin=margin, grasp_room=grasp_room, room_edges=room_edges
+    )
+    cycle_of = cycle_colours(cycles)
     for oid, spec in sorted(objects.items()):
         colour = object_colour(oid)
         ax.add_patch(
@@ -53,24 +74,26 @@ def _draw(
             ax.text(p.x, p.y, str(oid), ha="center", va="center", fontsize=8, weight="bold")
     for i, j in graph.edges():
         a, b = poses[i], poses[j]
-        same = i in colour_of and colour_of[i] == colour_of.get(j)
+        colour = edge_colour(i, j, cycle_of, EDGE_COLOUR)
         ax.add_patch(
             FancyArrowPatch(
                 (a.x, a.y),
                 (b.x, b.y),
                 arrowstyle="-|>",
                 mutation_scale=12,
-                color=colour_of[i] if same else EDGE_COLOUR,
-                lw=1.8 if same else 1.0,
+                color=colour,
+                lw=1.0 if colour == EDGE_COLOUR else 1.8,
                 shrinkA=6,
                 shrinkB=6,
                 connectionstyle="arc3,rad=0.15",
             )
         )
     n_room = 0
-    for i, j in room_edges:
+    # Bent the other way from the footprint arrows, so a pair of opposite edges stays apart.
+    for i, j in room_only_edges(graph):
         if i in poses and j in poses:
             a, b = poses[i], poses[j]
+            colour = edge_colour(i, j, cycle_of, ROOM_EDGE_COLOUR)
             ax.add_patch(
                 FancyArrowPatch(
                     (a.x, a.y),
@@ -78,13 +101,18 @@ def _draw(
                     arrowstyle="-|>",
                     mutation_scale=10,
                     ls="--",
-                    color=EDGE_COLOUR,
-                    lw=1.0,
+                    color=colour,
+                    lw=1.0 if colour == ROOM_EDGE_COLOUR else 1.6,
                     shrinkA=6,
                     shrinkB=6,
+                    connectionstyle="arc3,rad=-0.15",
                 )
             )
             n_room += 1
+    for oid in sorted(graph.make_room):
+        if oid in poses:  # at its goal, but it must leave to free a grasp
+            p = poses[oid]
+            ax.plot([p.x], [p.y], marker="o", ms=16, mfc="none", mec=ROOM_EDGE_COLOUR, mew=1.5)
     n_moves = 0
     for m in moves:
         f, t = m["from"], m["to"]
@@ -128,14 +156,26 @@ def write_plan_figures(
     instance: Instance,
     out_dir: str | Path,
     *,
-    room_edges: Iterable[tuple[int, int]] = (),
+    cell: Cell | None = None,
 ) -> list[Path]:
-    """Write ``graph_start.png`` and ``step_NNN.png`` per step into ``out_dir``; their paths."""
+    """Write ``graph_start.png`` and ``step_NNN.png`` per step into ``out_dir``; their paths.
+
+    ``cell``: its gripper gives the grasp-room edges and its table clearance the footprint
+    margin, as the planner had them; default the installed ``config/cell.yaml`` (what
+    ``sdar`` plans with when no ``--cell`` is given).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if cell is None:
+        from sdar_description.cell import load_cell
+        from sdar_description.config_paths import default_cell_file
+
+        cell = load_cell(default_cell_file())
+    room = GraspRoom(cell)
+    margin = cell.tabletop.clearance
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     workspace = plan.get("cell", {}).get("workspace")
@@ -145,18 +185,29 @@ def write_plan_figures(
     def save(name: str, **kwargs) -> None:
         fig, ax = plt.subplots(figsize=FIGURE_SIZE, dpi=DPI)
         try:
-            _draw(ax, instance, poses, room_edges=room_edges, workspace=workspace, **kwargs)
+            _draw(
+                ax,
+                instance,
+                poses,
+                grasp_room=room,
+                margin=margin,
+                workspace=workspace,
+                **kwargs,
+            )
             fig.tight_layout()
             fig.savefig(out / name)
         finally:
             plt.close(fig)
         written.append(out / name)
 
-    graph, cycles = dependency_edges(instance.objects, poses, instance.goal)
+    graph, cycles = dependency_edges(
+        instance.objects, poses, instance.goal, margin=margin, grasp_room=room
+    )
     save(
         "graph_start.png",
-        title=f"{instance.name}: start (filled) and goal (dashed); "
-        f"{len(graph.edges())} dependencies, {len(cycles)} cycles",
+        title=f"{instance.name}: start (filled) and goal (dashed outlines)\n"
+        f"{len(graph.edges())} footprint and {len(room_only_edges(graph))} grasp-room "
+        f"(dashed) dependencies, {len(cycles)} cycles",
     )
     for step in plan.get("steps", []):
         moves = step.get("moves", [])
@@ -198,7 +249,7 @@ def figures_command(args: argparse.Namespace) -> int:
     """``sdar figures``: write the pictures, print where."""
     from .recording import load_inputs
 
-    plan, instance, _ = load_inputs(args.plan, args.instance, getattr(args, "cell", None))
-    paths = write_plan_figures(plan, instance, args.out)
+    plan, instance, cell = load_inputs(args.plan, args.instance, getattr(args, "cell", None))
+    paths = write_plan_figures(plan, instance, args.out, cell=cell)
     print(f"wrote {len(paths)} pictures to {args.out}")
     return 0

@@ -2,10 +2,11 @@
 
 One :class:`MarkerSpec` per ``visualization_msgs/Marker`` (kinds carry the message's
 constants), all in the ``table`` frame: the objects where they are, with id labels; the goal
-outlines; the dependency graph as arrows (footprint edges solid, grasp-room edges dashed,
-edges inside a cycle in that cycle's colour); buffer poses; the planned TCP path of each arm
-for the current step. :mod:`marker_conversions` turns the specs into a ``MarkerArray``;
-the recorder, ``sdar record-plan`` and the live marker publisher all draw through here.
+outlines; the dependency graph as arrows (footprint edges solid, grasp-room edges dashed with
+an arrowhead, each kind in its own namespace; edges inside a cycle — of either kind — in that
+cycle's colour); buffer poses; the planned TCP path of each arm for the current step.
+:mod:`marker_conversions` turns the specs into a ``MarkerArray``; the recorder,
+``sdar record-plan`` and the live marker publisher all draw through here.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from sdar_task_planner.dependency_graph import (
     build_dependency_graph,
     strongly_connected_components,
 )
+from sdar_task_planner.grasp_constraints import GraspRoom, analyse
+from sdar_task_planner.sdar_t import with_grasp_room
 
 from .ur_kinematics import DH, forward_kinematics
 
@@ -53,6 +56,7 @@ CYCLE_COLOURS: tuple[RGBA, ...] = (
     (0.6, 0.0, 0.9, 1.0),
 )
 EDGE_COLOUR: RGBA = (0.2, 0.2, 0.2, 1.0)
+ROOM_EDGE_COLOUR: RGBA = (0.25, 0.45, 0.6, 1.0)  # grasp-room edges outside cycles
 BUFFER_COLOUR: RGBA = (1.0, 0.85, 0.0, 0.8)
 ARM_COLOURS: Mapping[str, RGBA] = {"left": (0.1, 0.4, 1.0, 1.0), "right": (1.0, 0.45, 0.0, 1.0)}
 TEXT_COLOUR: RGBA = (1.0, 1.0, 1.0, 1.0)
@@ -62,6 +66,7 @@ EDGE_Z = 0.005  # [m] above the objects' tops
 LINE_WIDTH = 0.004  # [m]
 ARROW_SHAFT = 0.006  # [m]
 DASH = 0.015  # [m] dash and gap length of a grasp-room edge
+HEAD = 0.02  # [m] length of a grasp-room edge's arrowhead
 CYLINDER_SIDES = 32
 
 
@@ -106,9 +111,13 @@ class SceneState:
         goal: id → goal pose; empty = no goal outlines and no graph.
         held: id → pose (4, 4) in ``table`` of an object an arm holds (drawn there).
         buffers: id → buffer pose of an object sent to a buffer in this step or before.
-        room_edges: grasp-room dependencies ``(i, j)`` (drawn dashed), when known.
+        room_edges: grasp-room dependencies ``(i, j)`` known from elsewhere (drawn dashed,
+            with those ``grasp_room`` finds).
         tcp_paths: arm → (N, 3) planned TCP positions [m] of the current step.
         margin: footprint clearance [m] of the dependency graph (SDAR-T's).
+        grasp_room: the gripper model; given, the grasp-room edges of this moment are
+            found as SDAR-T finds them (:func:`dependency_edges`).
+        position_tol, angle_tol: [m], [rad] under which an object counts as at its goal.
     """
 
     objects: Mapping[int, ObjectSpec]
@@ -119,6 +128,9 @@ class SceneState:
     room_edges: tuple[tuple[int, int], ...] = ()
     tcp_paths: Mapping[str, npt.NDArray[np.float64]] = field(default_factory=dict)
     margin: float = 0.005
+    grasp_room: GraspRoom | None = field(default=None, compare=False, repr=False)
+    position_tol: float = 1e-3
+    angle_tol: float = 1e-2
 
 
 def object_colour(object_id: int) -> RGBA:
@@ -145,16 +157,71 @@ def dependency_edges(
     goal: Mapping[int, Pose2],
     *,
     margin: float = 0.005,
+    grasp_room: GraspRoom | None = None,
+    room_edges: Iterable[tuple[int, int]] = (),
+    position_tol: float = 1e-3,
+    angle_tol: float = 1e-2,
 ) -> tuple[DependencyGraph, list[list[int]]]:
-    """The footprint dependency graph of ``poses → goal`` and its cycles (SCCs of ≥ 2)."""
+    """The dependency graph of ``poses → goal`` and its cycles (SCCs of ≥ 2).
+
+    Footprint edges always; with ``grasp_room`` also the grasp-room edges and the objects
+    that must make room, as SDAR-T finds them for this arrangement
+    (``graph.grasp_edges()``, ``graph.make_room``). ``room_edges`` are grasp-room edges known
+    from elsewhere (a plan's record); they join the graph's. Cycles run over both kinds of
+    edge, as the planner's do. Objects left out of ``poses`` are held (they block nothing).
+    """
     on_table = {i: p for i, p in poses.items() if i in goal}
     off_table = [i for i in goal if i not in on_table]
     current = dict(on_table)
     for i in off_table:  # held: placeholder pose, blocks nothing (off_table)
         current[i] = Pose2(1e3 + i, 1e3, 0.0)
-    graph = build_dependency_graph(objects, current, goal, margin=margin, off_table=off_table)
-    cycles = [c for c in strongly_connected_components(graph.nodes, graph.successors) if len(c) > 1]
+    graph = build_dependency_graph(
+        objects,
+        current,
+        goal,
+        margin=margin,
+        position_tol=position_tol,
+        angle_tol=angle_tol,
+        off_table=off_table,
+    )
+    if grasp_room is not None:
+        analysis = analyse(grasp_room, objects, current, goal, done=graph.done, held=off_table)
+        graph = with_grasp_room(graph, analysis)
+    extra = [(i, j) for i, j in room_edges if i != j and i in goal and j in goal]
+    if extra:
+        grasp = {v: set(ws) for v, ws in graph.grasp_successors.items()}
+        for i, j in extra:
+            grasp.setdefault(i, set()).add(j)
+        graph = DependencyGraph(
+            nodes=graph.nodes,
+            successors=graph.successors,
+            done=graph.done,
+            grasp_successors={v: frozenset(ws) for v, ws in grasp.items()},
+            make_room=graph.make_room,
+        )
+    every = {v: set(graph.successors.get(v, ())) for v in graph.nodes}
+    for i, j in graph.grasp_edges():
+        every.setdefault(i, set()).add(j)
+    nodes = set(every) | {j for ws in every.values() for j in ws}
+    cycles = [c for c in strongly_connected_components(nodes, every) if len(c) > 1]
     return graph, cycles
+
+
+def room_only_edges(graph: DependencyGraph) -> list[tuple[int, int]]:
+    """The grasp-room edges that are not footprint edges too (a footprint edge is drawn once)."""
+    return [(i, j) for i, j in graph.grasp_edges() if j not in graph.successors.get(i, ())]
+
+
+def cycle_colours(cycles: Iterable[Iterable[int]]) -> dict[int, tuple[int, RGBA]]:
+    """Object id → (index of its cycle, that cycle's colour)."""
+    colours = CYCLE_COLOURS
+    return {v: (k, colours[k % len(colours)]) for k, cycle in enumerate(cycles) for v in cycle}
+
+
+def edge_colour(i: int, j: int, cycle_of: Mapping[int, tuple[int, RGBA]], default: RGBA) -> RGBA:
+    """The colour of edge ``i → j``: its cycle's when both ends lie in the same cycle."""
+    a, b = cycle_of.get(i), cycle_of.get(j)
+    return a[1] if a is not None and b is not None and a[0] == b[0] else default
 
 
 def arm_tcp_path(cell: Cell, arm: str, q: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -248,8 +315,11 @@ def _centre(state: SceneState, oid: int) -> tuple[float, float, float] | None:
 
 
 def _dashes(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> list[tuple]:
+    """LINE_LIST points of a dashed line from ``a`` to ``b`` (dash, gap, dash, ...)."""
     length = float(np.linalg.norm(b - a))
-    n = max(1, int(length / (2 * DASH)))
+    if length <= 0.0:
+        return []
+    n = max(1, math.ceil(length / (2 * DASH)))
     out = []
     for k in range(n):
         s0, s1 = 2 * k * DASH / length, min(1.0, (2 * k + 1) * DASH / length)
@@ -258,41 +328,62 @@ def _dashes(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> list[tupl
 
 
 def _graph_markers(state: SceneState) -> list[MarkerSpec]:
-    graph, cycles = dependency_edges(state.objects, state.poses, state.goal, margin=state.margin)
-    colour_of = {}
-    for k, cycle in enumerate(cycles):
-        for v in cycle:
-            colour_of[v] = CYCLE_COLOURS[k % len(CYCLE_COLOURS)]
+    graph, cycles = dependency_edges(
+        state.objects,
+        state.poses,
+        state.goal,
+        margin=state.margin,
+        grasp_room=state.grasp_room,
+        room_edges=state.room_edges,
+        position_tol=state.position_tol,
+        angle_tol=state.angle_tol,
+    )
+    cycle_of = cycle_colours(cycles)
     out = []
     for k, (i, j) in enumerate(graph.edges()):
         a, b = _centre(state, i), _centre(state, j)
         if a is None or b is None:
             continue
-        in_cycle = i in colour_of and colour_of[i] == colour_of.get(j)
         out.append(
             MarkerSpec(
                 "graph_footprint",
                 k,
                 MarkerKind.ARROW,
                 scale=(ARROW_SHAFT, 2 * ARROW_SHAFT, 3 * ARROW_SHAFT),
-                colour=colour_of[i] if in_cycle else EDGE_COLOUR,
+                colour=edge_colour(i, j, cycle_of, EDGE_COLOUR),
                 points=(a, b),
             )
         )
-    dashes: list[tuple] = []
-    for i, j in state.room_edges:
+    # Grasp-room edges: a dashed shaft (LINE_LIST) and a short arrow as its head, one each
+    # per edge, so RViz can show or hide them apart from the footprint edges.
+    for k, (i, j) in enumerate(room_only_edges(graph)):
         a, b = _centre(state, i), _centre(state, j)
-        if a is not None and b is not None:
-            dashes += _dashes(np.array(a), np.array(b))
-    if dashes:
+        if a is None or b is None:
+            continue
+        pa, pb = np.array(a), np.array(b)
+        length = float(np.linalg.norm(pb - pa))
+        if length <= 0.0:
+            continue
+        neck = pb - min(HEAD, 0.5 * length) * (pb - pa) / length
+        colour = edge_colour(i, j, cycle_of, ROOM_EDGE_COLOUR)
         out.append(
             MarkerSpec(
                 "graph_room",
-                0,
+                k,
                 MarkerKind.LINE_LIST,
                 scale=(LINE_WIDTH, 0.0, 0.0),
-                colour=EDGE_COLOUR,
-                points=tuple(dashes),
+                colour=colour,
+                points=tuple(_dashes(pa, neck)),
+            )
+        )
+        out.append(
+            MarkerSpec(
+                "graph_room_heads",
+                k,
+                MarkerKind.ARROW,
+                scale=(LINE_WIDTH, 2 * ARROW_SHAFT, HEAD),  # all head
+                colour=colour,
+                points=(tuple(map(float, neck)), b),
             )
         )
     return out
@@ -339,7 +430,8 @@ def scene_markers(state: SceneState) -> list[MarkerSpec]:
     """Every marker of one moment.
 
     Namespaces: ``objects``, ``object_labels``, ``goals``, ``goal_labels``,
-    ``graph_footprint``, ``graph_room``, ``buffers``, ``tcp_paths``.
+    ``graph_footprint`` (arrows), ``graph_room`` (dashed shafts) and ``graph_room_heads``
+    (their arrowheads), ``buffers``, ``tcp_paths``.
     """
     out = _object_markers(state)
     if state.goal:
