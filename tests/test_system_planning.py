@@ -161,11 +161,16 @@ def test_rearrange_reports_a_dead_motion_planner(launch, client_node, tmp_path):
     )
     assert result.status == Rearrange.Result.SERVICE_UNAVAILABLE
     assert "/sdar/plan_motion" in result.message
-    # After a restart (once it is discoverable again) a new goal succeeds.
+    # After a restart (once it is discoverable again) a new goal succeeds; a step may
+    # take longer than the short timeout that made the dead planner quick to detect.
     launch("sdar_motion_planner", "motion_planner_node")
     probe = client_node.create_client(PlanMotion, "/sdar/plan_motion")
     assert probe.wait_for_service(timeout_sec=NODE_START_TIMEOUT)
     client_node.destroy_client(probe)
+    from harness import set_parameters
+
+    (applied,) = set_parameters(client_node, "/task_planner", {"service_timeout": 120.0})
+    assert applied.successful, applied.reason
     result = run_action(
         client_node,
         Rearrange,

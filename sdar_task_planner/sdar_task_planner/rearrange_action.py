@@ -32,7 +32,6 @@ from sdar_interfaces.msg import ArmState, Arrangement
 from sdar_interfaces.srv import PlanMotion
 
 from .atomic_io import check_writable
-from .bounds import compute_bounds
 from .conversions import (
     arrangement_from_msg,
     arrangement_to_msg,
@@ -40,13 +39,20 @@ from .conversions import (
     sub_task_to_msg,
     task_plan_to_msg,
 )
-from .dependency_graph import build_dependency_graph
 from .feasibility import InfeasibleError, check_arrangement, check_objects
 from .observation import reconcile
 from .plan_format import plan_document, write_plan
 from .rearrange_records import step_from_motion
-from .sdar_t import ArmState as CoreArmState
-from .sdar_t import TaskPlannerOptions, plan_next_step
+from .sdar_t import TaskPlannerOptions
+from .session import (
+    ADDED_SINGLE_ARM,
+    SUCCESS,
+    PlanOnlyWorld,
+    RearrangeSession,
+    StepOutcome,
+    Stop,
+    World,
+)
 
 _STATUS_NAMES = {
     Rearrange.Result.SUCCEEDED: "SUCCEEDED",
@@ -59,7 +65,9 @@ _STATUS_NAMES = {
     Rearrange.Result.STEP_LIMIT: "STEP_LIMIT",
     Rearrange.Result.BUSY: "BUSY",
     Rearrange.Result.FILE_ERROR: "FILE_ERROR",
+    Rearrange.Result.INFEASIBLE: "INFEASIBLE",
 }
+_STATUS_CODES = {name: code for code, name in _STATUS_NAMES.items()}
 # /sdar/objects from a perception node is often best effort: a best-effort subscription
 # matches both reliable and best-effort publishers (a reliable one matches only reliable).
 OBJECTS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -384,139 +392,26 @@ class RearrangeAction:
         except (ValueError, InfeasibleError) as err:
             return self._result(goal_handle, Rearrange.Result.INVALID_GOAL, str(err))
         self.goal_publisher.publish(goal.goal)
-        bounds = compute_bounds(
-            build_dependency_graph(objects, current, target, margin=self.options.margin)
-        )
-        q = list(self.home)
-        steps, plan_times = [], []
-        ik = motion = executed = planning = 0.0
-        replans: list[str] = []
-        final_seen = current
-        max_steps = goal.max_steps or self.max_steps
-        t_all = time.perf_counter()
-        status, message = Rearrange.Result.STEP_LIMIT, f"no solution within {max_steps} steps"
-        for index in range(max_steps):
-            if goal_handle.is_cancel_requested:
-                status, message = Rearrange.Result.CANCELED, f"canceled before step {index}"
-                break
-            if executing:
-                measured = await self._measured_q()
-                if measured is None:
-                    status = Rearrange.Result.OBSERVATION_FAILED
-                    message = f"step {index}: no /joint_states for {self.joint_names}"
-                    break
-                q = measured
-            t_plan = time.perf_counter()
-            task_plan = plan_next_step(
-                objects, current, target, CoreArmState(), CoreArmState(), self.options
-            )
-            remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
-            if task_plan.done:
-                status, message = Rearrange.Result.SUCCEEDED, ""
-                break
-            feedback = Rearrange.Feedback(
-                step_index=index,
-                phase=Rearrange.Feedback.MOTION_PLANNING,
-                current_sub_task=sub_task_to_msg(task_plan.candidates[0]),
-                objects_remaining=remaining,
-                message=f"{len(task_plan.candidates)} candidate(s)",
-            )
-            goal_handle.publish_feedback(feedback)
-            request = PlanMotion.Request(
-                task_plan=task_plan_to_msg(task_plan),
-                current=arrangement_to_msg(objects, current),
-                goal=arrangement_to_msg(objects, target),
-                left_state=ArmState(arm="left", object_id=-1),
-                right_state=ArmState(arm="right", object_id=-1),
-                joint_state=JointState(name=self.joint_names, position=q),
-                allow_fallbacks=goal.allow_fallbacks,
-            )
-            response = await self._call(request)
-            planning += time.perf_counter() - t_plan
-            if response is None:
-                status = Rearrange.Result.SERVICE_UNAVAILABLE
-                message = (
-                    f"step {index}: /sdar/plan_motion did not answer within "
-                    f"{self.service_timeout:.0f} s, twice (is motion_planner_node running?)"
-                )
-                break
-            if response.status != PlanMotion.Response.SUCCESS:
-                status = Rearrange.Result.PLANNING_FAILED
-                message = f"step {index}: {response.message}"
-                break
-            ik += response.ik_time_s
-            motion += response.motion_time_s
-            plan_times.append(response.plan_time_s)
-            step = step_from_motion(index, response.motion, response.plan_time_s)
-            _, planned = arrangement_from_msg(response.arrangement_after, name="arrangement_after")
-            if not executing:
-                steps.append(step)
-                current = planned
-                q = list(response.motion.trajectory.points[-1].positions)
-                continue
-            feedback.phase = Rearrange.Feedback.EXECUTING
-            feedback.message = f"executing {step.mode} step"
-            goal_handle.publish_feedback(feedback)
-            t_exec = time.perf_counter()
-            status, message = await self._run_motion(goal_handle, response.motion, index)
-            executed += time.perf_counter() - t_exec
-            step.extra["execution"] = {"wall_time_s": round(time.perf_counter() - t_exec, 3)}
-            steps.append(step)
-            if status != Rearrange.Result.SUCCEEDED:
-                break
-            feedback.phase = Rearrange.Feedback.OBSERVING
-            feedback.message = "observing the table"
-            goal_handle.publish_feedback(feedback)
-            seen = await self._observe(self.joint_stamp + self.observe_settle)
-            if seen is None:
-                status = Rearrange.Result.OBSERVATION_FAILED
-                message = f"after step {index}: no arrangement on /sdar/objects"
-                break
-            try:
-                _, observed = arrangement_from_msg(seen, name="observed")
-                found = reconcile(
-                    planned,
-                    observed,
-                    target,
-                    position_tol=self.exec_pos_tol,
-                    angle_tol=self.exec_angle_tol,
-                )
-                check_arrangement(objects, found.poses, self.limits, name="observed")
-                final_seen = observed
-            except (ValueError, InfeasibleError) as err:
-                status = Rearrange.Result.OBSERVATION_FAILED
-                message = f"after step {index}: {err}"
-                break
-            step.extra["execution"]["observed_error_mm"] = {
-                str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
-            }
-            if found.moved:
-                note = f"after step {index}: " + "; ".join(found.moved.values())
-                replans.append(note)
-                step.extra["execution"]["replanned"] = list(found.moved.values())
-                self.node.get_logger().warning(f"{note}: re-planning from the table")
-            current = found.poses
+        options = self.options
+        world: World
+        if executing:
+            world = _ExecutedWorld(self, goal_handle, objects, target)
         else:
-            status, message = Rearrange.Result.STEP_LIMIT, f"no solution within {max_steps} steps"
-        metrics = {
-            "actions": sum(len(s.moves) for s in steps),
-            "action_lower_bound": bounds.action_lower_bound,
-            "single_arm_actions": bounds.single_arm_actions,
-            "steps": len(steps),
-            "step_lower_bound": bounds.step_lower_bound,
-            "makespan_s": sum(s.extra["trajectory"]["t"][-1] for s in steps),
-            "plan_time_s": planning,  # task + motion planning, waiting on neither execution
-            "wall_time_s": time.perf_counter() - t_all,
-            "ik_time_s": ik,
-            "motion_time_s": motion,
-            "execution_time_s": executed,
-            "replanned": replans,
-            "step_plan_times_s": plan_times,
-            "modes": {
-                m: sum(s.mode == m for s in steps)
-                for m in ("synchronous", "untangled", "sequential")
-            },
-        }
+            world = PlanOnlyWorld(cancel=lambda: goal_handle.is_cancel_requested)
+        session = RearrangeSession(
+            objects,
+            current,
+            target,
+            options,
+            _PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks),
+            q_start=list(self.home),
+            world=world,
+            max_steps=goal.max_steps or self.max_steps,
+        )
+        run = await session.run()
+        status = _STATUS_CODES.get(run.status, Rearrange.Result.PLANNING_FAILED)
+        message, metrics, steps, bounds = run.message, run.metrics, run.steps, run.bounds
+        final_seen = getattr(world, "last_observed", None) or run.final
         success = status == Rearrange.Result.SUCCEEDED
         try:
             write_plan(
@@ -547,17 +442,157 @@ class RearrangeAction:
         result_metrics.step_lower_bound = bounds.step_lower_bound
         result_metrics.makespan_s = float(metrics["makespan_s"])
         result_metrics.plan_time_s = float(metrics["plan_time_s"])
-        result_metrics.ik_time_s = float(ik)
-        result_metrics.motion_time_s = float(motion)
-        result_metrics.execution_time_s = float(executed)
-        result_metrics.synchronous_steps = metrics["modes"]["synchronous"]
-        result_metrics.untangled_steps = metrics["modes"]["untangled"]
-        result_metrics.sequential_steps = metrics["modes"]["sequential"]
+        result_metrics.ik_time_s = float(metrics["ik_time_s"])
+        result_metrics.motion_time_s = float(metrics["motion_time_s"])
+        result_metrics.execution_time_s = float(metrics["execution_time_s"])
+        result_metrics.synchronous_steps = metrics["modes"].get("synchronous", 0)
+        result_metrics.untangled_steps = metrics["modes"].get("untangled", 0)
+        result_metrics.sequential_steps = metrics["modes"].get("sequential", 0)
         return self._result(
             goal_handle,
             status,
             message,
             metrics=result_metrics,
             plan_file=str(path),
-            final_arrangement=arrangement_to_msg(objects, final_seen if executing else current),
+            final_arrangement=arrangement_to_msg(objects, final_seen),
         )
+
+
+class _PlanMotionService:
+    """The session's motion layer: ``/sdar/plan_motion`` in the motion planner node."""
+
+    def __init__(self, action: RearrangeAction, goal_handle, objects, allow_fallbacks: bool):
+        self.action, self.goal_handle = action, goal_handle
+        self.objects, self.allow_fallbacks = objects, allow_fallbacks
+        self.index = 0
+
+    async def plan(self, task_plan, current, goal, q, *, accept) -> StepOutcome:
+        """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING)."""
+        remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
+        self.goal_handle.publish_feedback(
+            Rearrange.Feedback(
+                step_index=self.index,
+                phase=Rearrange.Feedback.MOTION_PLANNING,
+                current_sub_task=sub_task_to_msg(task_plan.candidates[0]),
+                objects_remaining=remaining,
+                message=f"{len(task_plan.candidates)} candidate(s)",
+            )
+        )
+        request = PlanMotion.Request(
+            task_plan=task_plan_to_msg(task_plan),
+            current=arrangement_to_msg(self.objects, current),
+            goal=arrangement_to_msg(self.objects, goal),
+            left_state=ArmState(arm="left", object_id=-1),
+            right_state=ArmState(arm="right", object_id=-1),
+            joint_state=JointState(name=self.action.joint_names, position=list(q)),
+            allow_fallbacks=self.allow_fallbacks,
+        )
+        response = await self.action._call(request)
+        if response is None:
+            return StepOutcome(
+                "SERVICE_UNAVAILABLE",
+                f"/sdar/plan_motion did not answer within {self.action.service_timeout:.0f} s, "
+                "twice (is motion_planner_node running?)",
+            )
+        if response.status != PlanMotion.Response.SUCCESS:
+            return StepOutcome(
+                "PLANNING_FAILED",
+                response.message,
+                ik_time_s=response.ik_time_s,
+                motion_time_s=response.motion_time_s,
+            )
+        step = step_from_motion(self.index, response.motion, response.plan_time_s)
+        moved = {m.object_id for m in step.moves}
+        planned = any(moved == set(c.object_ids) for c in task_plan.candidates)
+        return StepOutcome(
+            SUCCESS,
+            step=step,
+            final_q=list(response.motion.trajectory.points[-1].positions),
+            ik_time_s=response.ik_time_s,
+            motion_time_s=response.motion_time_s,
+            added=None if planned else ADDED_SINGLE_ARM,
+            payload=response,
+        )
+
+
+class _ExecutedWorld:
+    """EXECUTE: steps run through ``/sdar/execute_motion``, the table seen on /sdar/objects."""
+
+    def __init__(self, action: RearrangeAction, goal_handle, objects, target) -> None:
+        self.action, self.goal_handle = action, goal_handle
+        self.objects, self.target = objects, target
+        self.replanned: list[str] = []
+        self.execution_time_s = 0.0
+        self.last_observed: dict | None = None
+
+    def cancelled(self) -> bool:
+        """A cancel request stops the session before its next step."""
+        return bool(self.goal_handle.is_cancel_requested)
+
+    async def joints(self, planned: list[float]) -> list[float] | Stop:
+        """The measured arm joints (the arms end a step near, not at, the plan)."""
+        measured = await self.action._measured_q()
+        if measured is None:
+            return Stop("OBSERVATION_FAILED", f"no /joint_states for {self.action.joint_names}")
+        return measured
+
+    def _feedback(self, outcome: StepOutcome, index: int, phase: int, message: str) -> None:
+        response = outcome.payload
+        self.goal_handle.publish_feedback(
+            Rearrange.Feedback(
+                step_index=index,
+                phase=phase,
+                current_sub_task=response.motion.sub_task,
+                message=message,
+            )
+        )
+
+    async def execute(self, outcome: StepOutcome, index: int) -> Stop | None:
+        """Send the step's motion to the shim and wait for its result."""
+        assert outcome.step is not None
+        self._feedback(
+            outcome, index, Rearrange.Feedback.EXECUTING, f"executing {outcome.step.mode} step"
+        )
+        t_exec = time.perf_counter()
+        status, message = await self.action._run_motion(
+            self.goal_handle, outcome.payload.motion, index
+        )
+        elapsed = time.perf_counter() - t_exec
+        self.execution_time_s += elapsed
+        outcome.step.extra["execution"] = {"wall_time_s": round(elapsed, 3)}
+        if status != Rearrange.Result.SUCCEEDED:
+            return Stop(_STATUS_NAMES[status], message)
+        return None
+
+    async def observe(self, outcome: StepOutcome, planned, index: int):
+        """The table after the step: drift within tolerance counts as where the plan put it."""
+        assert outcome.step is not None
+        self._feedback(outcome, index, Rearrange.Feedback.OBSERVING, "observing the table")
+        action = self.action
+        seen = await action._observe(action.joint_stamp + action.observe_settle)
+        if seen is None:
+            return Stop(
+                "OBSERVATION_FAILED", f"after step {index}: no arrangement on /sdar/objects"
+            )
+        try:
+            _, observed = arrangement_from_msg(seen, name="observed")
+            found = reconcile(
+                planned,
+                observed,
+                self.target,
+                position_tol=action.exec_pos_tol,
+                angle_tol=action.exec_angle_tol,
+            )
+            check_arrangement(self.objects, found.poses, action.limits, name="observed")
+        except (ValueError, InfeasibleError) as err:
+            return Stop("OBSERVATION_FAILED", f"after step {index}: {err}")
+        self.last_observed = observed
+        outcome.step.extra["execution"]["observed_error_mm"] = {
+            str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
+        }
+        if found.moved:
+            note = f"after step {index}: " + "; ".join(found.moved.values())
+            self.replanned.append(note)
+            outcome.step.extra["execution"]["replanned"] = list(found.moved.values())
+            action.node.get_logger().warning(f"{note}: re-planning from the table")
+        return found.poses

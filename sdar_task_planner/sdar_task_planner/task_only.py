@@ -7,7 +7,6 @@ buffer exists where one is needed), assuming its motion succeeds. Used by
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -16,24 +15,12 @@ import numpy as np
 from sdar_description.tabletop import TabletopLimits
 
 from .arrangement import Instance, ObjectSpec, Pose2
-from .bounds import PlanBounds, compute_bounds
+from .bounds import PlanBounds
 from .buffers import sample_buffers
-from .feasibility import InfeasibleError
-from .grasp_constraints import GraspRoom, buffer_keeps_room, check_grasp_room
+from .grasp_constraints import GraspRoom, buffer_keeps_room
 from .plan_format import Move, PlanStep
-from .progress import MoveRecord, ProgressMonitor, make_room_candidates, measure
-from .sdar_t import (
-    ARMS,
-    ArmAction,
-    ArmState,
-    SubTask,
-    TaskPlan,
-    TaskPlannerOptions,
-    dependency_graph,
-    plan_next_step,
-)
-
-_log = logging.getLogger(__name__)
+from .sdar_t import ARMS, ArmAction, SubTask, TaskPlan, TaskPlannerOptions
+from .session import SUCCESS, Accept, StepOutcome, plan_only
 
 
 @dataclass(slots=True)
@@ -128,16 +115,52 @@ def realise_candidate(
     return moves
 
 
-def stuck_message(plan: TaskPlan) -> str:
-    """Why no object can be moved: the objects whose fingers have no room."""
-    graph = plan.graph
-    assert graph is not None
-    waits = ", ".join(
-        f"{i} waits for {sorted(js)}" for i, js in sorted(graph.grasp_successors.items())
-    )
-    return f"objects {sorted(graph.nodes)} still have to move but no grasp of any is free" + (
-        f" ({waits})" if waits else ""
-    )
+@dataclass
+class SymbolicMotion:
+    """The session's motion layer for task-only planning: buffers sampled, motion assumed.
+
+    It takes the first candidate that can be realised (a free buffer where one is
+    needed) and that the session accepts as progress; failing that, the first realised.
+    """
+
+    limits: TabletopLimits
+    rng: np.random.Generator
+    room: GraspRoom | None = None
+    objects: Mapping[int, ObjectSpec] = field(default_factory=dict)
+
+    async def plan(
+        self,
+        task_plan: TaskPlan,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q: list[float],
+        *,
+        accept: Accept,
+    ) -> StepOutcome:
+        """One symbolic step from SDAR-T's candidates."""
+        t0 = time.perf_counter()
+        first = None
+        for candidate in task_plan.candidates:
+            moves = realise_candidate(
+                candidate,
+                objects=self.objects,
+                current=current,
+                goal=goal,
+                limits=self.limits,
+                rng=self.rng,
+                room=self.room,
+            )
+            if moves is None:
+                continue
+            step = PlanStep(0, "symbolic", moves, kind=candidate.kind.name.lower())
+            outcome = StepOutcome(SUCCESS, step=step, final_q=q)
+            step.plan_time_s = time.perf_counter() - t0
+            if accept(outcome) is None:
+                return outcome
+            first = first or outcome
+        if first is not None:
+            return first
+        return StepOutcome("PLANNING_FAILED", "no free buffer for any candidate")
 
 
 def plan_task_only(
@@ -148,127 +171,22 @@ def plan_task_only(
     rng: np.random.Generator | None = None,
     max_steps: int | None = None,
 ) -> TaskOnlyResult:
-    """Plan every step of an instance symbolically with SDAR-T."""
+    """Plan every step of an instance symbolically with SDAR-T (one Rearrange session)."""
     options = options or TaskPlannerOptions()
-    rng = rng if rng is not None else np.random.default_rng(0)
-    objects = instance.objects
-    goal = instance.goal
-    current = dict(instance.start)
-    initial = dependency_graph(objects, current, goal, options)
-    bounds = compute_bounds(initial, exact_limit=options.mfvs_exact_limit)
-    max_steps = max_steps if max_steps is not None else 3 * len(objects) + 10
-    steps: list[PlanStep] = []
-    times: list[float] = []
-    t_all = time.perf_counter()
-
-    def stop(status: str, message: str) -> TaskOnlyResult:
-        return TaskOnlyResult(
-            status == "SUCCEEDED",
-            status,
-            message,
-            steps,
-            bounds,
-            current,
-            time.perf_counter() - t_all,
-            times,
-        )
-
-    if options.grasp_room is not None:
-        try:
-            check_grasp_room(options.grasp_room, objects, instance.start, goal)
-        except InfeasibleError as exc:
-            return stop("INFEASIBLE", str(exc))
-    monitor = ProgressMonitor(dict(current))
-    for index in range(max_steps):
-        t0 = time.perf_counter()
-        plan = plan_next_step(objects, current, goal, ArmState(), ArmState(), options)
-        if plan.done:
-            return stop("SUCCEEDED", "")
-        if plan.stuck:
-            return stop("INFEASIBLE", f"step {index}: {stuck_message(plan)}")
-        found = _first_progress(
-            list(plan.candidates),
-            monitor=monitor,
-            objects=objects,
-            current=current,
-            goal=goal,
-            limits=limits,
-            rng=rng,
-            options=options,
-        )
-        if isinstance(found, str) and options.grasp_room is not None:
-            # Before any repeat, make room for the objects the refused candidates move.
-            stuck = [i for c in plan.candidates for i in c.object_ids]
-            rescue = make_room_candidates(
-                options.grasp_room, objects, current, goal, dict.fromkeys(stuck), options
-            )
-            found = _first_progress(
-                rescue,
-                monitor=monitor,
-                objects=objects,
-                current=current,
-                goal=goal,
-                limits=limits,
-                rng=rng,
-                options=options,
-            )
-        if isinstance(found, str):
-            ids = sorted({i for c in plan.candidates for i in c.object_ids})
-            return stop("PLANNING_FAILED", f"step {index} (objects {ids}): {found}")
-        candidate, moves = found
-        after = {**current, **{m.object_id: m.to_pose for m in moves}}
-        monitor.record(_records(moves), after, lambda a: measure(objects, a, goal, options))
-        elapsed = time.perf_counter() - t0
-        times.append(elapsed)
-        for move in moves:
-            current[move.object_id] = move.to_pose
-        steps.append(
-            PlanStep(
-                index=index,
-                mode="symbolic",
-                moves=moves,
-                plan_time_s=elapsed,
-                kind=candidate.kind.name.lower(),
-            )
-        )
-        _log.debug("step %d: %s", index, [(m.arm, m.object_id, m.to_buffer) for m in moves])
-    return stop("STEP_LIMIT", f"no solution within {max_steps} steps")
-
-
-def _records(moves: list[Move]) -> list[MoveRecord]:
-    return [MoveRecord(m.object_id, m.to_pose, m.to_buffer) for m in moves]
-
-
-def _first_progress(
-    candidates: list[SubTask],
-    *,
-    monitor: ProgressMonitor,
-    objects: Mapping[int, ObjectSpec],
-    current: Mapping[int, Pose2],
-    goal: Mapping[int, Pose2],
-    limits: TabletopLimits,
-    rng: np.random.Generator,
-    options: TaskPlannerOptions,
-) -> tuple[SubTask, list[Move]] | str:
-    """The first candidate that can be realised and makes progress, or why none does."""
-    reason = "no free buffer for any candidate"
-    for candidate in candidates:
-        moves = realise_candidate(
-            candidate,
-            objects=objects,
-            current=current,
-            goal=goal,
-            limits=limits,
-            rng=rng,
-            room=options.grasp_room,
-        )
-        if moves is None:
-            continue
-        after = {**current, **{m.object_id: m.to_pose for m in moves}}
-        refusal = monitor.refusal(
-            _records(moves), after, lambda a: measure(objects, a, goal, options)
-        )
-        if refusal is None:
-            return candidate, moves
-        reason = f"no candidate makes progress (the last: {refusal})"
-    return reason
+    motion = SymbolicMotion(
+        limits,
+        rng if rng is not None else np.random.default_rng(0),
+        options.grasp_room,
+        instance.objects,
+    )
+    result = plan_only(instance, options, motion, q_start=[0.0] * 12, max_steps=max_steps)
+    return TaskOnlyResult(
+        result.success,
+        result.status,
+        result.message,
+        result.steps,
+        result.bounds,
+        result.final,
+        result.metrics["wall_time_s"],
+        result.step_times_s,
+    )

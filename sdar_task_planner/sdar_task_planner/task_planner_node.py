@@ -10,6 +10,7 @@ from typing import Any
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from sdar_description.cell import load_cell
 from sdar_description.config_paths import default_cell_file
 from sdar_description.tabletop import TabletopLimits, limits_from_cell, load_cell_yaml
 
@@ -23,6 +24,7 @@ from .conversions import (
     task_plan_to_msg,
 )
 from .feasibility import InfeasibleError, check_arrangement, check_objects
+from .grasp_constraints import GraspRoom, check_grasp_room
 from .node_parameters import ConfigurationError
 from .parameters import SPECS
 from .rearrange_action import ExecutionParams, RearrangeAction
@@ -39,6 +41,8 @@ class TaskPlannerNode(Node):
         try:
             cell = load_cell_yaml(cell_file)
             self.limits: TabletopLimits = limits_from_cell(cell)
+            # The grasp-room model: the 2F-85 and wrist 3 of the cell, as SDAR-M uses them.
+            self.grasp_room = GraspRoom(load_cell(cell_file))
         except (ValueError, OSError) as err:
             message = " ".join(str(err).split())
             raise ConfigurationError(f"parameter 'cell_file' = {cell_file!r}: {message}") from None
@@ -61,6 +65,7 @@ class TaskPlannerNode(Node):
             position_tol=v["position_tolerance"],
             angle_tol=v["angle_tolerance"],
             mfvs_exact_limit=v["mfvs_exact_limit"],
+            grasp_room=self.grasp_room,
         )
 
     @staticmethod
@@ -109,6 +114,7 @@ class TaskPlannerNode(Node):
             on_table = {i: p for i, p in current.items() if i not in held}
             check_arrangement(objects, on_table, self.limits, name="current")
             check_arrangement(objects, goal, self.limits, name="goal")
+            check_grasp_room(self.grasp_room, objects, on_table, goal)
         except InfeasibleError as err:
             return self._fail(response, PlanTask.Response.INFEASIBLE, str(err))
         options = self.options

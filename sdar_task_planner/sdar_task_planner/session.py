@@ -1,0 +1,517 @@
+"""One Rearrange session, ROS-free: SDAR-T → motion layer → world → next step.
+
+The same loop serves the ``/sdar/rearrange`` action (motion through
+``/sdar/plan_motion``, the world executed through the UR driver shim and observed on
+``/sdar/objects``), ``sdar plan`` and the benchmarks (SDAR-M in-process, the world is
+the planner's own model) and ``sdar plan --task-only`` (symbolic motion). What differs
+is plugged in:
+
+- a :class:`MotionLayer` turns SDAR-T's candidates into one planned step
+  (:class:`StepOutcome`);
+- a :class:`World` gives the joint state a step starts from, executes a planned step
+  and says where the objects are afterwards (:class:`PlanOnlyWorld`: where the plan
+  put them).
+
+The session owns what must be the same everywhere: the grasp-room feasibility check
+before planning (``INFEASIBLE`` naming the boxed-in objects), progress (the
+:class:`~.progress.ProgressMonitor` refuses a step that revisits an arrangement or
+moves an object buffer → buffer without the measure rising; before any repeat the
+neighbours that free a grasp are moved instead), and the plan metrics, defined once
+in :func:`plan_metrics`.
+
+The loop is a coroutine so that the ROS action can await its service calls in it;
+:func:`run_sync` drives it where every layer answers at once.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Coroutine, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from .arrangement import Instance, ObjectSpec, Pose2
+from .bounds import PlanBounds, compute_bounds
+from .feasibility import InfeasibleError
+from .grasp_constraints import check_grasp_room
+from .plan_format import PlanStep
+from .progress import MoveRecord, ProgressMonitor, make_room_candidates, measure
+from .sdar_t import (
+    ArmState,
+    GripperAction,
+    TaskPlan,
+    TaskPlannerOptions,
+    dependency_graph,
+    plan_next_step,
+)
+
+_log = logging.getLogger(__name__)
+
+SUCCESS = "SUCCESS"
+# Why the motion layer moved an object SDAR-T's candidates did not ask for (metrics).
+ADDED_MAKE_ROOM = "make_room"  # the neighbour whose removal frees a grasp
+ADDED_SINGLE_ARM = "single_arm_fallback"  # no pair could be planned: one object alone
+ADDED_RELAY = "relay"  # no arm reaches start and goal: put down half-way
+ADDED_EXCUSED = "progress_excused"  # a buffer → buffer move let through once
+
+
+@dataclass(slots=True)
+class StepOutcome:
+    """What a motion layer planned for one step.
+
+    Attributes:
+        status: :data:`SUCCESS`, or the motion layer's failure (e.g. ``NO_FEASIBLE_GRASP``,
+            ``PLANNING_FAILED``, ``SERVICE_UNAVAILABLE``).
+        message: why it failed.
+        step: the plan-file record (moves, mode, trajectory) of a planned step.
+        final_q: the 12 joint positions [rad] the step ends in.
+        ik_time_s / motion_time_s: planning time spent in IK and in motion planning.
+        added: why the step moves objects beyond SDAR-T's plan (``ADDED_*``), if it does.
+        payload: the motion layer's own form of the step, for the world to execute.
+    """
+
+    status: str
+    message: str = ""
+    step: PlanStep | None = None
+    final_q: list[float] | None = None
+    ik_time_s: float = 0.0
+    motion_time_s: float = 0.0
+    added: str | None = None
+    payload: Any = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the step was planned."""
+        return self.status == SUCCESS and self.step is not None
+
+    def records(self) -> list[MoveRecord]:
+        """The step's pick-and-places for the progress monitor."""
+        assert self.step is not None
+        return [MoveRecord(m.object_id, m.to_pose, m.to_buffer) for m in self.step.moves]
+
+    def after(self, current: Mapping[int, Pose2]) -> dict[int, Pose2]:
+        """The arrangement the step leaves (every object on the table)."""
+        assert self.step is not None
+        return {**current, **{m.object_id: m.to_pose for m in self.step.moves}}
+
+
+Accept = Callable[[StepOutcome], "str | None"]
+
+
+class MotionLayer(Protocol):
+    """Plans one step from SDAR-T's candidates."""
+
+    async def plan(
+        self,
+        task_plan: TaskPlan,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q: list[float],
+        *,
+        accept: Accept,
+    ) -> StepOutcome:
+        """One planned step.
+
+        ``accept(outcome)`` says why the session would refuse a step (None: progress); a
+        layer with several realisations may use it to choose.
+        """
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class Stop:
+    """A world's reason to end the session (status name and message)."""
+
+    status: str
+    message: str
+
+
+class World(Protocol):
+    """Where the steps happen."""
+
+    replanned: list[str]
+    execution_time_s: float
+
+    def cancelled(self) -> bool:
+        """True when the session must stop before its next step."""
+        ...
+
+    async def joints(self, planned: list[float]) -> list[float] | Stop:
+        """The joint positions the next step starts from (``planned``: where the last ended)."""
+        ...
+
+    async def execute(self, outcome: StepOutcome, index: int) -> Stop | None:
+        """Carry out a planned step (None: done)."""
+        ...
+
+    async def observe(
+        self, outcome: StepOutcome, planned: dict[int, Pose2], index: int
+    ) -> dict[int, Pose2] | Stop:
+        """The arrangement after the step (``planned``: where the plan put the objects)."""
+        ...
+
+
+@dataclass
+class PlanOnlyWorld:
+    """The planner's own world model: every step happens exactly as planned."""
+
+    replanned: list[str] = field(default_factory=list)
+    execution_time_s: float = 0.0
+    cancel: Callable[[], bool] = lambda: False
+
+    def cancelled(self) -> bool:
+        """As the caller's ``cancel`` says."""
+        return self.cancel()
+
+    async def joints(self, planned: list[float]) -> list[float]:
+        """Where the last step ended."""
+        return planned
+
+    async def execute(self, outcome: StepOutcome, index: int) -> None:
+        """Nothing to carry out."""
+        return None
+
+    async def observe(
+        self, outcome: StepOutcome, planned: dict[int, Pose2], index: int
+    ) -> dict[int, Pose2]:
+        """Where the plan put the objects."""
+        return planned
+
+
+@dataclass
+class SessionResult:
+    """A whole session: how it ended, its steps and metrics."""
+
+    status: str
+    message: str
+    steps: list[PlanStep]
+    metrics: dict[str, Any]
+    bounds: PlanBounds
+    final: dict[int, Pose2]
+    step_times_s: list[float]
+
+    @property
+    def success(self) -> bool:
+        """True when every object reached its goal."""
+        return self.status == "SUCCEEDED"
+
+
+NextStep = Callable[
+    [Mapping[int, ObjectSpec], Mapping[int, Pose2], Mapping[int, Pose2], TaskPlannerOptions],
+    TaskPlan,
+]
+
+
+def sdar_t_next_step(
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    options: TaskPlannerOptions,
+) -> TaskPlan:
+    """SDAR-T's next step with both arms free (the session's default task planner)."""
+    return plan_next_step(objects, current, goal, ArmState(), ArmState(), options)
+
+
+@dataclass
+class _Tally:
+    refusals: int = 0
+    excused: set[int] = field(default_factory=set)
+    added: dict[str, int] = field(default_factory=dict)
+    planning_s: float = 0.0
+    ik_s: float = 0.0
+    motion_s: float = 0.0
+    grasp: dict[str, Any] = field(default_factory=lambda: {"edges": [], "make_room": []})
+
+
+class RearrangeSession:
+    """One rearrangement from ``start`` to ``goal`` (see the module docstring).
+
+    Args:
+        objects / start / goal: the problem (every object on the table).
+        options: SDAR-T's options; with ``options.grasp_room`` the grasp-room model,
+            the feasibility check and the progress rules are on.
+        motion: the motion layer; world: where steps happen (default: plan only).
+        q_start: 12 joint positions [rad] the arms start at (a world may measure them).
+        max_steps: steps before ``STEP_LIMIT`` (default 3 n + 10).
+        next_step: the task planner (default SDAR-T; the evaluation plugs in its baseline).
+        on_step: called with each recorded step as it is planned (progress output).
+    """
+
+    def __init__(
+        self,
+        objects: Mapping[int, ObjectSpec],
+        start: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        options: TaskPlannerOptions,
+        motion: MotionLayer,
+        *,
+        q_start: list[float],
+        world: World | None = None,
+        max_steps: int | None = None,
+        next_step: NextStep | None = None,
+        on_step: Callable[[PlanStep], None] | None = None,
+    ) -> None:
+        self.objects, self.goal = dict(objects), dict(goal)
+        self.start = dict(start)
+        self.options, self.motion = options, motion
+        self.world: World = world if world is not None else PlanOnlyWorld()
+        self.q_start = list(q_start)
+        self.max_steps = max_steps if max_steps is not None else 3 * len(objects) + 10
+        self.next_step = next_step or sdar_t_next_step
+        self.on_step = on_step
+
+    def _measure(self, arrangement: Mapping[int, Pose2]) -> Any:
+        return measure(self.objects, arrangement, self.goal, self.options)
+
+    async def run(self) -> SessionResult:
+        """Plan (and, in an executing world, carry out) every step."""
+        t_all = time.perf_counter()
+        objects, goal, options = self.objects, self.goal, self.options
+        current = dict(self.start)
+        bounds = compute_bounds(
+            dependency_graph(objects, current, goal, options),
+            exact_limit=options.mfvs_exact_limit,
+        )
+        steps: list[PlanStep] = []
+        times: list[float] = []
+        tally = _Tally()
+
+        def finish(status: str, message: str) -> SessionResult:
+            metrics = plan_metrics(
+                steps,
+                bounds,
+                tally,
+                self.world,
+                wall_time_s=time.perf_counter() - t_all,
+                step_times_s=times,
+            )
+            return SessionResult(status, message, steps, metrics, bounds, current, times)
+
+        room = options.grasp_room
+        if room is not None:
+            try:
+                check_grasp_room(room, objects, current, goal)
+            except InfeasibleError as exc:
+                return finish("INFEASIBLE", str(exc))
+        monitor = ProgressMonitor(dict(current)) if room is not None else None
+        q = list(self.q_start)
+        for index in range(self.max_steps):
+            if self.world.cancelled():
+                return finish("CANCELED", f"canceled before step {index}")
+            measured = await self.world.joints(q)
+            if isinstance(measured, Stop):
+                return finish(measured.status, measured.message)
+            q = list(measured)
+            t_plan = time.perf_counter()
+            task_plan = self.next_step(objects, current, goal, options)
+            if index == 0 and task_plan.graph is not None:
+                tally.grasp = {
+                    "edges": [list(e) for e in task_plan.graph.grasp_edges()],
+                    "make_room": sorted(task_plan.graph.make_room),
+                }
+            if task_plan.done:
+                tally.planning_s += time.perf_counter() - t_plan
+                return finish("SUCCEEDED", "")
+            if task_plan.stuck:
+                return finish("INFEASIBLE", f"step {index}: {stuck_message(task_plan)}")
+
+            def refusal(outcome: StepOutcome, before: dict[int, Pose2] = current) -> str | None:
+                if monitor is None or not outcome.ok:
+                    return None
+                return monitor.refusal(outcome.records(), outcome.after(before), self._measure)
+
+            outcome = await self._plan(task_plan, current, q, refusal, tally)
+            if not outcome.ok:
+                tally.planning_s += time.perf_counter() - t_plan
+                ids = sorted({i for c in task_plan.candidates for i in c.object_ids})
+                return finish(outcome.status, f"step {index} (objects {ids}): {outcome.message}")
+            why = refusal(outcome)
+            if why is not None:
+                outcome, stop = await self._make_room(
+                    task_plan, current, q, why, outcome, refusal, tally
+                )
+                if stop is not None:
+                    tally.planning_s += time.perf_counter() - t_plan
+                    return finish("PLANNING_FAILED", f"step {index}: {stop}")
+            assert outcome.step is not None
+            planned = outcome.after(current)
+            if monitor is not None:
+                monitor.record(outcome.records(), planned, self._measure)
+            elapsed = time.perf_counter() - t_plan
+            tally.planning_s += elapsed
+            times.append(outcome.step.plan_time_s)
+            if outcome.added is not None:
+                n = len(outcome.step.moves)
+                tally.added[outcome.added] = tally.added.get(outcome.added, 0) + n
+            step = outcome.step
+            step.index = index
+            failure = await self.world.execute(outcome, index)
+            steps.append(step)
+            if self.on_step is not None:
+                self.on_step(step)
+            if failure is not None:
+                current = planned
+                return finish(failure.status, failure.message)
+            seen = await self.world.observe(outcome, planned, index)
+            if isinstance(seen, Stop):
+                current = planned
+                return finish(seen.status, seen.message)
+            current = dict(seen)
+            q = list(outcome.final_q) if outcome.final_q is not None else q
+        return finish("STEP_LIMIT", f"no solution within {self.max_steps} steps")
+
+    async def _plan(
+        self,
+        task_plan: TaskPlan,
+        current: dict[int, Pose2],
+        q: list[float],
+        accept: Accept,
+        tally: _Tally,
+    ) -> StepOutcome:
+        outcome = await self.motion.plan(task_plan, current, self.goal, q, accept=accept)
+        tally.ik_s += outcome.ik_time_s
+        tally.motion_s += outcome.motion_time_s
+        return outcome
+
+    async def _make_room(
+        self,
+        task_plan: TaskPlan,
+        current: dict[int, Pose2],
+        q: list[float],
+        why: str,
+        outcome: StepOutcome,
+        accept: Accept,
+        tally: _Tally,
+    ) -> tuple[StepOutcome, str | None]:
+        """Before a repeat: move the neighbours that free a grasp, or let it through once.
+
+        Returns the step to take, or a reason to stop (no step makes progress).
+        """
+        tally.refusals += 1
+        room = self.options.grasp_room
+        assert room is not None and outcome.step is not None
+        stuck = [m.object_id for m in outcome.step.moves]
+        rescue = make_room_candidates(
+            room, self.objects, current, self.goal, dict.fromkeys(stuck), self.options
+        )
+        if rescue:
+            alt = await self._plan(
+                TaskPlan(
+                    tuple(rescue),
+                    GripperAction.CLOSE,
+                    GripperAction.CLOSE,
+                    need_buffer=any(c.buffers for c in rescue),
+                    graph=task_plan.graph,
+                ),
+                current,
+                q,
+                accept,
+                tally,
+            )
+            if alt.ok and accept(alt) is None:
+                alt.added = ADDED_MAKE_ROOM
+                return alt, None
+        if "already had" in why or any(o in tally.excused for o in stuck):
+            return outcome, (
+                f"no step makes progress: the planned one is refused because {why}, and no "
+                f"make-room move of objects {sorted(set(stuck))}'s neighbours could be planned"
+            )
+        # The task model saw room the motion layer did not find: one more buffer move per
+        # object is let through, counted in the metrics.
+        tally.excused.update(stuck)
+        _log.warning("let through once: %s", why)
+        outcome.added = outcome.added or ADDED_EXCUSED
+        return outcome, None
+
+
+def plan_metrics(
+    steps: list[PlanStep],
+    bounds: PlanBounds,
+    tally: _Tally,
+    world: World,
+    *,
+    wall_time_s: float,
+    step_times_s: list[float],
+) -> dict[str, Any]:
+    """The plan metrics of ``sdar-plan/1``, the same for every caller.
+
+    ``plan_time_s`` is task and motion planning wall time (execution and observation
+    excluded); ``wall_time_s`` is the whole session; ``added_actions`` counts, by
+    reason, the actions the motion layer or the progress rules added beyond SDAR-T's
+    candidates.
+    """
+    modes: dict[str, int] = {}
+    for s in steps:
+        modes[s.mode] = modes.get(s.mode, 0) + 1
+    return {
+        "actions": sum(len(s.moves) for s in steps),
+        "action_lower_bound": bounds.action_lower_bound,
+        "single_arm_actions": bounds.single_arm_actions,
+        "single_arm_actions_exact": bounds.mfvs_exact,
+        "buffer_actions": sum(m.to_buffer for s in steps for m in s.moves),
+        "added_actions": dict(sorted(tally.added.items())),
+        "steps": len(steps),
+        "step_lower_bound": bounds.step_lower_bound,
+        "makespan_s": round(
+            sum(s.extra["trajectory"]["t"][-1] for s in steps if "trajectory" in s.extra), 4
+        ),
+        "plan_time_s": round(tally.planning_s, 4),
+        "wall_time_s": round(wall_time_s, 4),
+        "ik_time_s": round(tally.ik_s, 4),
+        "motion_time_s": round(tally.motion_s, 4),
+        "execution_time_s": round(world.execution_time_s, 4),
+        "step_plan_times_s": [round(t, 4) for t in step_times_s],
+        "modes": modes,
+        "progress_refusals": tally.refusals,
+        "progress_excused": sorted(tally.excused),
+        "replanned": list(world.replanned),
+        "grasp_dependencies": tally.grasp,
+    }
+
+
+def stuck_message(plan: TaskPlan) -> str:
+    """Why no object can be moved: the objects whose fingers have no room."""
+    graph = plan.graph
+    assert graph is not None
+    waits = ", ".join(
+        f"{i} waits for {sorted(js)}" for i, js in sorted(graph.grasp_successors.items())
+    )
+    return f"objects {sorted(graph.nodes)} still have to move but no grasp of any is free" + (
+        f" ({waits})" if waits else ""
+    )
+
+
+def run_sync(coroutine: Coroutine[Any, Any, Any]) -> Any:
+    """Drive a coroutine whose awaits all complete at once (no event loop needed)."""
+    try:
+        coroutine.send(None)
+    except StopIteration as done:
+        return done.value
+    coroutine.close()
+    raise RuntimeError("the session awaited something that did not complete at once")
+
+
+def plan_only(
+    instance: Instance,
+    options: TaskPlannerOptions,
+    motion: MotionLayer,
+    *,
+    q_start: list[float],
+    max_steps: int | None = None,
+    next_step: NextStep | None = None,
+    on_step: Callable[[PlanStep], None] | None = None,
+) -> SessionResult:
+    """A whole plan of ``instance`` in the planner's own world model (no ROS, no waiting)."""
+    session = RearrangeSession(
+        instance.objects,
+        instance.start,
+        instance.goal,
+        options,
+        motion,
+        q_start=q_start,
+        max_steps=max_steps,
+        next_step=next_step,
+        on_step=on_step,
+    )
+    return run_sync(session.run())

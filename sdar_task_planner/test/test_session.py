@@ -1,0 +1,154 @@
+"""The one Rearrange session: the same loop, rules and metrics for every caller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sdar_description.cell import load_cell
+from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
+from sdar_task_planner.generators import generate
+from sdar_task_planner.grasp_constraints import GraspRoom, goal_order
+from sdar_task_planner.sdar_t import TaskPlannerOptions
+from sdar_task_planner.session import (
+    PlanOnlyWorld,
+    RearrangeSession,
+    run_sync,
+)
+from sdar_task_planner.task_only import SymbolicMotion, plan_task_only
+
+REPO = Path(__file__).resolve().parents[2]
+
+METRICS = {
+    "actions",
+    "action_lower_bound",
+    "single_arm_actions",
+    "single_arm_actions_exact",
+    "buffer_actions",
+    "added_actions",
+    "steps",
+    "step_lower_bound",
+    "makespan_s",
+    "plan_time_s",
+    "wall_time_s",
+    "ik_time_s",
+    "motion_time_s",
+    "execution_time_s",
+    "step_plan_times_s",
+    "modes",
+    "progress_refusals",
+    "progress_excused",
+    "replanned",
+    "grasp_dependencies",
+}
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell(REPO / "config" / "cell.yaml")
+
+
+@pytest.fixture(scope="module")
+def options(cell):
+    return TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=GraspRoom(cell))
+
+
+def _box(i: int, h: float = 0.06) -> ObjectSpec:
+    return ObjectSpec(i, Shape.BOX, (0.04, 0.04, h))
+
+
+def _session(instance, cell, options, **kw) -> RearrangeSession:
+    motion = SymbolicMotion(
+        cell.tabletop, np.random.default_rng(0), options.grasp_room, instance.objects
+    )
+    return RearrangeSession(
+        instance.objects,
+        instance.start,
+        instance.goal,
+        options,
+        motion,
+        q_start=[0.0] * 12,
+        **kw,
+    )
+
+
+def test_a_session_reaches_the_goal_and_reports_every_metric(cell, options):
+    instance = generate("R", 12, 0, cell.tabletop)
+    result = run_sync(_session(instance, cell, options).run())
+    assert result.success, result.message
+    for oid, pose in result.final.items():
+        assert pose.close_to(instance.goal[oid], position_tol=1e-9, angle_tol=1e-9)
+    assert set(result.metrics) == METRICS
+    m = result.metrics
+    assert m["actions"] == sum(len(s.moves) for s in result.steps)
+    assert m["steps"] == len(result.steps) == len(m["step_plan_times_s"])
+    assert m["buffer_actions"] == sum(mv.to_buffer for s in result.steps for mv in s.moves)
+    assert 0.0 <= m["plan_time_s"] <= m["wall_time_s"]
+    assert [s.index for s in result.steps] == list(range(len(result.steps)))
+
+
+def test_task_only_planning_is_the_session(cell, options):
+    instance = generate("D", 8, 2, cell.tabletop)
+    direct = run_sync(_session(instance, cell, options).run())
+    via = plan_task_only(instance, cell.tabletop, options=options, rng=np.random.default_rng(0))
+    assert via.status == direct.status == "SUCCEEDED"
+    assert [[(m.object_id, m.to_buffer) for m in s.moves] for s in via.steps] == [
+        [(m.object_id, m.to_buffer) for m in s.moves] for s in direct.steps
+    ]
+
+
+def test_boxed_in_goals_are_infeasible_before_any_step(cell, options):
+    objects = {i: _box(i) for i in range(4)}
+    goal = {i: Pose2(0.046 * (i % 2), 0.046 * (i // 2), 0.0) for i in range(4)}
+    start = {i: Pose2(-0.25 + 0.12 * i, -0.15, 0.0) for i in range(4)}
+    result = run_sync(_session(Instance("block", "M", objects, start, goal), cell, options).run())
+    assert result.status == "INFEASIBLE"
+    assert "objects [0, 1, 2, 3] are boxed in at their goal" in result.message
+    assert result.steps == [] and result.metrics["actions"] == 0
+
+
+def test_a_cancelled_session_stops_before_its_next_step(cell, options):
+    instance = generate("R", 6, 0, cell.tabletop)
+    world = PlanOnlyWorld(cancel=lambda: True)
+    result = run_sync(_session(instance, cell, options, world=world).run())
+    assert result.status == "CANCELED" and "before step 0" in result.message
+    assert result.steps == []
+
+
+def test_a_step_limit_is_reported_with_the_steps_made(cell, options):
+    instance = generate("R", 12, 0, cell.tabletop)
+    result = run_sync(_session(instance, cell, options, max_steps=2).run())
+    assert result.status == "STEP_LIMIT" and "within 2 steps" in result.message
+    assert len(result.steps) == 2
+
+
+def test_the_goal_order_leaves_each_object_a_grasp_when_it_is_placed(cell, options):
+    # Objects whose goals box each other in pairwise: placed in the order the peel gives,
+    # each keeps, when it is placed, a grasp free of the objects already at their goals.
+    room = options.grasp_room
+    for seed in range(4):
+        instance = generate("R", 12, seed, cell.tabletop)
+        after = goal_order(room, instance.objects, instance.goal)
+        order = sorted(after, key=lambda i: -len(_ancestors(after, i)))
+        placed: dict[int, Pose2] = {}
+        for i in order:
+            assert not (after[i] & set(placed)), f"seed {seed}: {i} placed after {after[i]}"
+            blockers = room.blockers(instance.objects, i, instance.goal[i], placed)
+            assert any(not b for b in blockers), f"seed {seed}: {i} has no grasp left"
+            placed[i] = instance.goal[i]
+        for i, later in after.items():
+            for j in later:
+                assert i not in after.get(j, frozenset()), "the goal order has a 2-cycle"
+
+
+def _ancestors(after: dict[int, frozenset[int]], i: int) -> set[int]:
+    """Objects that must come after i, transitively."""
+    out: set[int] = set()
+    todo = list(after.get(i, ()))
+    while todo:
+        j = todo.pop()
+        if j not in out:
+            out.add(j)
+            todo += list(after.get(j, ()))
+    return out
