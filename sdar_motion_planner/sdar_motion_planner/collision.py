@@ -172,6 +172,28 @@ class _Layer:
             self._pair_other_group[k] = {"table": 0, "gripper": 1}.get(group, 2)
             self._pair_other_arm[k] = arms.index(arm) if arm in arms else -1
         self._active = np.ones(n, dtype=bool)
+        self.pair_ab = np.zeros((n, 2), dtype=int)
+        for (a, b), k in self.pair_index.items():
+            self.pair_ab[k] = a, b
+        self.pair_margin = np.array([r.security_margin for r in self.geom_data.collisionRequests])
+        model = self.scene.model
+        self.joint_depth = np.zeros(model.njoints, dtype=int)
+        self.joint_root = np.zeros(model.njoints, dtype=int)
+        for j in range(1, model.njoints):
+            parent = model.parents[j]
+            self.joint_depth[j] = self.joint_depth[parent] + 1
+            self.joint_root[j] = j if parent == 0 else self.joint_root[parent]
+        self._shapes: _ShapeTable | None = None
+        # The prefilter's kinematics turns every joint about its z axis (the URDF's).
+        self.prefilter_ok = all(
+            model.joints[j].shortname() == "JointModelRZ" for j in range(1, model.njoints)
+        )
+
+    def shape_table(self) -> _ShapeTable:
+        """The prefilter's facts about each geometry's shape (built once)."""
+        if self._shapes is None:
+            self._shapes = _ShapeTable.of(self)
+        return self._shapes
 
     # -- scene state --------------------------------------------------------------------------
     def place_on_table(self, oid: int, placement: pin.SE3) -> None:
@@ -268,6 +290,7 @@ class CollisionScene:
         self._shape_offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5 * self._gap]))
         self._fine = _Layer(self, list(self.tree.geoms), margin)
         self._layers = (self._fine,)
+        self._prefilter: _Prefilter | None = None  # built for a batch, dropped on changes
         # The layer's parts, by their usual names (tests, messages).
         self.geom_model = self._fine.geom_model
         self.geom_data = self._fine.geom_data
@@ -331,6 +354,7 @@ class CollisionScene:
             poses = link_poses(g.raw, knuckle)
             self._pose_cache[key] = poses
         self._fine.place_linkage(arm, poses)
+        self._prefilter = None
 
     def _opening_range(self) -> tuple[float, float]:
         """The linkage model's pad openings [m] closed and open."""
@@ -351,6 +375,7 @@ class CollisionScene:
             holder[att.object_id] = self.cell.arms.index(att.arm)
         for layer in self._layers:
             layer.refresh(present, holder)
+        self._prefilter = None
 
     # -- queries ------------------------------------------------------------------------------
     def full_q(self, q12: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -395,11 +420,43 @@ class CollisionScene:
         return out
 
     def in_collision_batch(self, qs: npt.ArrayLike) -> npt.NDArray[np.bool_]:
-        """Collision flags (N,) for configurations (N, 12) [rad]."""
+        """Collision flags (N,) for configurations (N, 12) [rad].
+
+        The same verdicts as :meth:`in_collision_exhaustive`: the numpy prefilter decides
+        most states, Coal the pairs it leaves open (a few per cent of the states).
+        """
         qs = np.asarray(qs, dtype=float).reshape(-1, 12)
         full = np.repeat(self.q_full[None, :], len(qs), axis=0)
         full[:, self._arm_q_index] = qs
-        return np.array([self._collides(q) for q in full], dtype=bool)
+        if not self._fine.prefilter_ok or (
+            self._prefilter is None and len(qs) < _PREFILTER_MIN_BATCH
+        ):
+            return np.array([self._collides(q) for q in full], dtype=bool)
+        if self._prefilter is None:
+            self._prefilter = _Prefilter(self._fine)
+        if self._prefilter.static_hit:
+            return np.ones(len(qs), dtype=bool)
+        hit = np.zeros(len(qs), dtype=bool)
+        states_l, pairs_l = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]
+        for start in range(0, len(qs), _PREFILTER_CHUNK):
+            h, st, pr = self._prefilter.classify(full[start : start + _PREFILTER_CHUNK])
+            hit[start : start + len(h)] = h
+            states_l.append(st + start)
+            pairs_l.append(pr)
+        states, pairs = np.concatenate(states_l), np.concatenate(pairs_l)
+        open_ = ~hit[states]
+        states, pairs = states[open_], pairs[open_]
+        if len(states):
+            order = np.argsort(states, kind="stable")
+            states, pairs = states[order], pairs[order]
+            cuts = np.flatnonzero(np.diff(states)) + 1
+            model, data, gm, gd = self.model, self.data, self.geom_model, self.geom_data
+            for group_s, group_k in zip(np.split(states, cuts), np.split(pairs, cuts), strict=True):
+                i = int(group_s[0])
+                pin.forwardKinematics(model, data, full[i])
+                pin.updateGeometryPlacements(model, data, gm, gd)
+                hit[i] = any(pin.computeCollision(gm, gd, k) for k in group_k.tolist())
+        return hit
 
     def min_distance(self, q12: npt.ArrayLike) -> float:
         """Smallest distance [m] over the active pairs (negative: penetration)."""
@@ -442,6 +499,447 @@ class CollisionScene:
         fid = self.model.getFrameId(f"{arm}_tcp")
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[fid].homogeneous.copy()
+
+
+# A bound within this distance [m] of a pair's margin decides nothing: the pair goes to
+# Coal (whose GJK tolerance is 1e-6 m), so the prefilter can only agree with it.
+_PREFILTER_BAND = 1e-5
+# Fewer states than this are checked one by one when the prefilter would first have to be
+# built for the scene's state (it costs as much as ~100 single checks).
+_PREFILTER_MIN_BATCH = 64
+# States per prefilter pass: its temporaries stay in the cache.
+_PREFILTER_CHUNK = 512
+# Two geometries of one arm at most this many joints apart are always near one another
+# (wrist 1 and the gripper): their pairs are tested one by one, not behind a cluster.
+_NEAR_JOINTS = 3
+
+
+def _segment_distance(
+    p0: npt.NDArray[np.float64],
+    u0: npt.NDArray[np.float64],
+    h0: npt.NDArray[np.float64],
+    p1: npt.NDArray[np.float64],
+    u1: npt.NDArray[np.float64],
+    h1: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """Distances (K,) between segments ``p + t u``, ``|t| <= h`` (``u`` unit), (3, K) each.
+
+    The closest points of the convex problem (Ericson, Real-Time Collision Detection
+    5.1.9): the unconstrained ``s``, clamped; ``t`` for it, clamped; ``s`` again.
+    """
+    r = p0 - p1
+    b = (u0 * u1).sum(0)
+    c = (u0 * r).sum(0)
+    f = (u1 * r).sum(0)
+    den = 1.0 - b * b
+    s = np.divide(b * f - c, den, out=np.zeros_like(den), where=den > 1e-12)
+    s = np.clip(s, -h0, h0)
+    t = np.clip(b * s + f, -h1, h1)
+    s = np.clip(b * t - c, -h0, h0)
+    d = r + s * u0 - t * u1
+    return np.sqrt((d * d).sum(0))
+
+
+@dataclass(frozen=True, slots=True)
+class _ShapeTable:
+    """Per geometry (G,): a bounding and an inscribed capsule in the geometry's frame.
+
+    ``axis`` (G, 3) is the capsules' direction (a box's longest side); ``half`` and
+    ``radius`` bound the shape, ``half_in`` and ``radius_in`` lie inside it [m].
+    """
+
+    axis: npt.NDArray[np.float64]
+    half: npt.NDArray[np.float64]
+    radius: npt.NDArray[np.float64]
+    half_in: npt.NDArray[np.float64]
+    radius_in: npt.NDArray[np.float64]
+    extent: npt.NDArray[np.float64]  # (G, 3) box half sizes, 0 for the others
+    is_box: npt.NDArray[np.bool_]
+    is_object: npt.NDArray[np.bool_]
+    is_linkage: npt.NDArray[np.bool_]  # 2F-85 linkage primitives (on tool0)
+    alone: npt.NDArray[np.bool_]  # a cluster of its own (long upper-arm capsules)
+
+    @classmethod
+    def of(cls, layer: _Layer) -> _ShapeTable:
+        objects = layer.geom_model.geometryObjects
+        n = len(objects)
+        axis = np.zeros((n, 3))
+        half, radius, half_in, radius_in = (np.zeros(n) for _ in range(4))
+        extent = np.zeros((n, 3))
+        is_box = np.zeros(n, dtype=bool)
+        for g, go in enumerate(objects):
+            shape = go.geometry
+            k = 2
+            if isinstance(shape, coal.Capsule):
+                half[g] = half_in[g] = shape.halfLength
+                radius[g] = radius_in[g] = shape.radius
+            elif isinstance(shape, coal.Box):
+                is_box[g] = True
+                h = np.asarray(shape.halfSide, dtype=float)
+                extent[g] = h
+                k = int(np.argmax(h))
+                o1, o2 = (i for i in range(3) if i != k)
+                half[g], radius[g] = h[k], float(np.hypot(h[o1], h[o2]))
+                radius_in[g] = min(h[o1], h[o2])
+                half_in[g] = max(h[k] - radius_in[g], 0.0)
+            elif isinstance(shape, coal.Cylinder):
+                half[g], radius[g] = shape.halfLength, shape.radius
+                radius_in[g] = min(shape.radius, shape.halfLength)
+                half_in[g] = shape.halfLength - radius_in[g]
+            else:
+                raise ValueError(
+                    f"collision prefilter: expected capsules, boxes and cylinders, "
+                    f"got {type(shape).__name__} for {go.name}"
+                )
+            axis[g, k] = 1.0
+        groups = [layer.groups[g] for g in range(n)]
+        return cls(
+            axis=axis,
+            half=half,
+            radius=radius,
+            half_in=half_in,
+            radius_in=radius_in,
+            extent=extent,
+            is_box=is_box,
+            is_object=np.array([grp == "object" for grp, _, _ in groups]),
+            is_linkage=np.array(
+                [grp == "gripper" and link.endswith("tool0") for grp, _, link in groups]
+            ),
+            alone=np.array(["upper_arm" in link for _, _, link in groups]),
+        )
+
+
+class _Prefilter:
+    """Decides most (state, pair) combinations of a batch in numpy, exactly.
+
+    Every geometry is bounded by a capsule (capsules: itself; boxes and cylinders: around
+    the longest axis) and contains one (the inscribed capsule). A pair whose bounding
+    capsules are farther apart than its margin is free; two capsules closer than it, or
+    two inscribed capsules, collide; an axis-aligned static box (the table) is tested
+    against each moving geometry's exact world AABB, the separating axes being its faces.
+    Only what none of these decides goes to Coal. Hierarchy, so that few elements reach
+    the segment test: moving geometries against the objects' common AABB first, clusters
+    (joint bodies, the linkage, each upper-arm capsule, each held object) for pairs far
+    apart in the chain, single pairs only where the chain keeps them near.
+
+    Built from the layer's geometry model, pair activity and placements as they are; the
+    scene throws it away whenever one of them changes.
+    """
+
+    def __init__(self, layer: _Layer) -> None:
+        scene = layer.scene
+        model, gm = scene.model, layer.geom_model
+        shapes = layer.shape_table()
+        self.nj = model.njoints
+        self.parents = np.array(model.parents)
+        self.joint_rot = np.array([m.rotation for m in model.jointPlacements])
+        self.joint_pos = np.array([m.translation for m in model.jointPlacements])
+        self.q_index = np.array([model.joints[j].idx_q for j in range(self.nj)])
+        n_geoms = len(gm.geometryObjects)
+        self.n_geoms = n_geoms
+        objects = gm.geometryObjects
+        joint = np.array([go.parentJoint for go in objects])
+        placements = [go.placement for go in objects]
+        pos = np.array([m.translation for m in placements])
+        rot = np.array([m.rotation for m in placements])
+        axis = np.einsum("gij,gj->gi", rot, shapes.axis)
+        half, radius = shapes.half, shapes.radius
+        half_in, radius_in, extent, is_box = (
+            shapes.half_in,
+            shapes.radius_in,
+            shapes.extent,
+            shapes.is_box,
+        )
+        self.joint, self.pos, self.rot, self.axis = joint, pos, rot, axis
+        self.half, self.radius, self.half_in, self.radius_in = half, radius, half_in, radius_in
+        self.sphere = half + radius
+        self.moving = np.nonzero(joint > 0)[0]
+        m_pos = np.full(n_geoms, -1)
+        m_pos[self.moving] = np.arange(len(self.moving))
+        self.m_pos = m_pos
+        static = joint == 0
+        # Static world AABBs; static boxes square with the world are slabs (the table);
+        # static objects form the zone.
+        box_e = np.einsum("gij,gj->gi", np.abs(rot), extent)
+        cap_e = half[:, None] * np.abs(axis) + radius[:, None]
+        e = np.where(is_box[:, None], box_e, cap_e)
+        lo, hi = pos - e, pos + e
+        square = np.abs(rot - np.eye(3)).max(axis=(1, 2)) <= 1e-12
+        zone = static & shapes.is_object
+        slab = static & is_box & square & ~zone
+        # Active pairs, the moving geometry first.
+        active = np.flatnonzero(layer._active)
+        first, second = layer.pair_ab[active, 0], layer.pair_ab[active, 1]
+        swap = joint[first] == 0
+        a, b = np.where(swap, second, first), np.where(swap, first, second)
+        margin = layer.pair_margin[active]
+        fixed = joint[a] == 0
+        self.static_hit = any(_collide_static(gm, layer.geom_data, int(k)) for k in active[fixed])
+        keep = ~fixed
+        self.pair_id, self.a, self.b = active[keep], a[keep], b[keep]
+        margin = margin[keep]
+        self.free_at = margin + _PREFILTER_BAND  # bounds above this: free
+        self.hit_at = margin - _PREFILTER_BAND  # below this: collision
+        a, b = self.a, self.b
+        # Per joint: its moving geometries and the rows (centre, axis, box axes) that map
+        # the joint frame [R | p] to their world data.
+        self.per_joint = []
+        for j in range(1, self.nj):
+            geoms = np.flatnonzero(joint == j)
+            if not len(geoms):
+                continue
+            boxes = geoms[is_box[geoms]]
+            ones, zeros = np.ones((len(geoms), 1)), np.zeros((len(geoms), 1))
+            rows = [np.hstack([pos[geoms], ones]), np.hstack([axis[geoms], zeros])]
+            rows += [np.hstack([rot[g].T, np.zeros((3, 1))]) for g in boxes]
+            self.per_joint.append((j, geoms, np.concatenate(rows), boxes, extent[boxes]))
+        # Slab pairs, per slab: moving rows (None: all of them), pair slots, centre, half.
+        self.slabs = []
+        for box in np.flatnonzero(slab):
+            slots = np.flatnonzero(b == box)
+            if not len(slots):
+                continue
+            rows = m_pos[a[slots]]
+            if np.array_equal(rows, np.arange(len(self.moving))):
+                rows = None
+            self.slabs.append((rows, slots, 0.5 * (lo[box] + hi[box]), 0.5 * (hi[box] - lo[box])))
+        # Zone pairs: a table (moving geometry, object) -> pair slot.
+        zone_pairs = np.flatnonzero(zone[b])
+        self.zone_geoms = np.flatnonzero(zone)
+        z_index = np.full(n_geoms, -1)
+        z_index[self.zone_geoms] = np.arange(len(self.zone_geoms))
+        self.zone_slot = np.full((len(self.moving), len(self.zone_geoms)), -1)
+        self.zone_slot[m_pos[a[zone_pairs]], z_index[b[zone_pairs]]] = zone_pairs
+        self.zone_has = (self.zone_slot >= 0).any(1)
+        if len(zone_pairs):
+            reach = self.free_at[zone_pairs].max()
+            self.zone_lo = lo[self.zone_geoms].min(0) - reach
+            self.zone_hi = hi[self.zone_geoms].max(0) + reach
+            self.zone_glo = lo[self.zone_geoms].T[:, None, :] - reach  # (3, 1, Z)
+            self.zone_ghi = hi[self.zone_geoms].T[:, None, :] + reach
+        else:
+            self.zone_geoms = self.zone_geoms[:0]
+        # Remaining pairs (moving or other static geometries): near ones one by one, the
+        # rest behind clusters.
+        rest = np.flatnonzero(~slab[b] & ~zone[b])
+        ja, jb = joint[a[rest]], joint[b[rest]]
+        depth, root = layer.joint_depth, layer.joint_root
+        near = (jb > 0) & (root[ja] == root[jb]) & (np.abs(depth[ja] - depth[jb]) <= _NEAR_JOINTS)
+        self.near = rest[near]
+        far = rest[~near]
+        # Clusters: static geometries, upper-arm capsules and held objects alone, the
+        # linkage together, every other body by its joint.
+        alone = shapes.alone | static | shapes.is_object
+        key = np.where(alone, 2 * self.nj + np.arange(n_geoms), 0)
+        key = np.where(key == 0, joint * 2 + shapes.is_linkage, key)
+        in_cluster = ~slab & ~zone
+        _, cluster = np.unique(np.where(in_cluster, key, -1), return_inverse=True)
+        cluster = cluster - (0 if in_cluster.all() else 1)  # -1: slab and zone geometries
+        n_cl = int(cluster.max()) + 1 if in_cluster.any() else 0
+        self.cl_joint = np.zeros(n_cl, int)
+        self.cl_centre = np.zeros((n_cl, 3))
+        cl_radius = np.zeros(n_cl)
+        for i in range(n_cl):
+            members = np.flatnonzero(cluster == i)
+            c, r = pos[members], self.sphere[members]
+            centre = 0.5 * ((c - r[:, None]).min(0) + (c + r[:, None]).max(0))
+            self.cl_joint[i] = joint[members[0]]
+            self.cl_centre[i] = centre
+            cl_radius[i] = (np.sqrt(((c - centre) ** 2).sum(1)) + r).max()
+        ca, cb = cluster[a[far]], cluster[b[far]]
+        ca, cb = np.minimum(ca, cb), np.maximum(ca, cb)
+        order = np.argsort(ca * max(n_cl, 1) + cb, kind="stable")
+        far, ca, cb = far[order], ca[order], cb[order]
+        starts = (
+            np.flatnonzero(np.r_[True, (np.diff(ca) != 0) | (np.diff(cb) != 0)])
+            if len(far)
+            else np.zeros(0, int)
+        )
+        self.cl_a, self.cl_b = ca[starts], cb[starts]
+        self.cl_count = np.diff(np.r_[starts, len(far)])
+        reach = np.maximum.reduceat(self.free_at[far], starts) if len(far) else np.zeros(0)
+        # One list of sphere tests over [moving geometries, clusters]: the near pairs one
+        # by one, then the cluster pairs; each test passed names its pair slots.
+        n_mov = len(self.moving)
+        pad = 1e-4  # float32 rounding of coordinates within a few metres
+        self.sphere_a = np.concatenate([m_pos[a[self.near]], n_mov + self.cl_a]).astype(int)
+        self.sphere_b = np.concatenate([m_pos[b[self.near]], n_mov + self.cl_b]).astype(int)
+        near_r = (self.sphere[a] + self.sphere[b] + self.free_at)[self.near]
+        cl_r = cl_radius[self.cl_a] + cl_radius[self.cl_b] + reach
+        self.sphere_limit = ((np.concatenate([near_r, cl_r]) + pad) ** 2).astype(np.float32)
+        self.test_count = np.concatenate([np.ones(len(self.near), int), self.cl_count])
+        self.test_pairs = np.concatenate([self.near, far]).astype(int)
+        self.test_start = np.cumsum(self.test_count) - self.test_count
+
+    # -- per batch ----------------------------------------------------------------------------
+    def _kinematics(
+        self, q: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Joint frames at q (N, nq): rotations (nj, 3, 3, N), origins (nj, 3, N) [m]."""
+        n = len(q)
+        rot = np.empty((self.nj, 3, 3, n))
+        pos = np.empty((self.nj, 3, n))
+        rot[0] = np.eye(3)[:, :, None]
+        pos[0] = 0.0
+        qt = np.ascontiguousarray(q.T)
+        for j in range(1, self.nj):
+            rp = rot[self.parents[j]]
+            jr, jp = self.joint_rot[j], self.joint_pos[j]
+            pos[j] = pos[self.parents[j]] + rp[:, 0] * jp[0] + rp[:, 1] * jp[1] + rp[:, 2] * jp[2]
+            m = rp[:, 0, None] * jr[0, :, None] + rp[:, 1, None] * jr[1, :, None]
+            m += rp[:, 2, None] * jr[2, :, None]
+            c, s = np.cos(qt[self.q_index[j]]), np.sin(qt[self.q_index[j]])
+            rot[j, :, 0] = m[:, 0] * c + m[:, 1] * s
+            rot[j, :, 1] = m[:, 1] * c - m[:, 0] * s
+            rot[j, :, 2] = m[:, 2]
+        return rot, pos
+
+    def classify(
+        self, q: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+        """States that certainly collide (N,), and the undecided (state, pair id) lists."""
+        n = len(q)
+        rot, pos = self._kinematics(q)
+        frames = np.concatenate([rot, pos[:, :, None]], axis=2)  # (nj, 3, 4, N)
+        # Every geometry's bounding-segment centre and axis (G, 3, N); the moving
+        # geometries' world AABB half sizes (M, 3, N). One matrix product per joint.
+        centre = np.empty((self.n_geoms, 3, n))
+        direction = np.empty((self.n_geoms, 3, n))
+        fixed = self.joint == 0
+        centre[fixed] = self.pos[fixed][:, :, None]
+        direction[fixed] = self.axis[fixed][:, :, None]
+        e = np.empty((len(self.moving), 3, n))
+        for j, geoms, rows, boxes, ext in self.per_joint:
+            out = np.tensordot(rows, frames[j], axes=([1], [1]))  # (rows, 3, N)
+            k = len(geoms)
+            centre[geoms] = out[:k]
+            u = out[k : 2 * k]
+            direction[geoms] = u
+            m = self.m_pos[geoms]
+            e[m] = self.half[geoms][:, None, None] * np.abs(u)
+            e[m] += self.radius[geoms][:, None, None]
+            if len(boxes):
+                cols = np.abs(out[2 * k :]).reshape(len(boxes), 3, 3, n)
+                e[self.m_pos[boxes]] = (cols * ext[:, :, None, None]).sum(1)
+        c = centre[self.moving]
+        hit = np.zeros(n, bool)
+        undecided_s: list[npt.NDArray[np.intp]] = []
+        undecided_k: list[npt.NDArray[np.intp]] = []
+        cand_s: list[npt.NDArray[np.intp]] = []
+        cand_k: list[npt.NDArray[np.intp]] = []
+        for rows, slots, box_c, box_h in self.slabs:
+            cc = c if rows is None else c[rows]
+            ee = e if rows is None else e[rows]
+            gap = np.abs(cc - box_c[:, None]) - box_h[:, None] - ee
+            r_idx, s_idx = np.nonzero((gap < self.free_at[slots][:, None, None]).all(1))
+            if len(s_idx):
+                k = slots[r_idx]
+                g = self.a[k]
+                cm, um = _gather(centre, g, s_idx), _gather(direction, g, s_idx)
+                reach = np.maximum(self.radius_in[g] + self.hit_at[k], 0.0) ** 2
+                inside = np.zeros(len(k), bool)
+                for sign in (-1.0, 1.0):
+                    out = (
+                        np.abs(cm + (sign * self.half_in[g]) * um - box_c[:, None]) - box_h[:, None]
+                    )
+                    out = np.maximum(out, 0.0)
+                    inside |= (out * out).sum(0) < reach
+                hit[s_idx[inside]] = True
+                undecided_s.append(s_idx[~inside])
+                undecided_k.append(k[~inside])
+        if len(self.zone_geoms):
+            inz = ((c + e) > self.zone_lo[:, None]).all(1)
+            inz &= ((c - e) < self.zone_hi[:, None]).all(1)
+            inz &= self.zone_has[:, None]
+            m_idx, s_idx = np.nonzero(inz)
+            if len(s_idx):
+                ck = _gather(centre, self.moving[m_idx], s_idx)[:, :, None]
+                ek = _gather(e, m_idx, s_idx)[:, :, None]
+                over = ((ck + ek) > self.zone_glo).all(0) & ((ck - ek) < self.zone_ghi).all(0)
+                slot = self.zone_slot[m_idx]
+                over &= slot >= 0
+                i, z = np.nonzero(over)
+                cand_s.append(s_idx[i])
+                cand_k.append(slot[i, z])
+        if len(self.sphere_a):
+            # Bounding spheres of the moving geometries, then of the clusters (float32,
+            # the limits padded for its rounding).
+            spheres = np.empty((len(self.moving) + len(self.cl_joint), 3, n), np.float32)
+            spheres[: len(self.moving)] = c
+            if len(self.cl_joint):
+                rc = rot[self.cl_joint]
+                cl = rc[:, :, 0] * self.cl_centre[:, None, 0, None]
+                cl += rc[:, :, 1] * self.cl_centre[:, None, 1, None]
+                cl += rc[:, :, 2] * self.cl_centre[:, None, 2, None]
+                cl += pos[self.cl_joint]
+                spheres[len(self.moving) :] = cl
+            d = spheres[self.sphere_a] - spheres[self.sphere_b]
+            d = d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2
+            t_idx, s_idx = np.nonzero(d < self.sphere_limit[:, None])
+            if len(s_idx):
+                cnt = self.test_count[t_idx]
+                ss = np.repeat(s_idx, cnt)
+                off = np.repeat(self.test_start[t_idx] - (np.cumsum(cnt) - cnt), cnt)
+                cand_s.append(ss)
+                cand_k.append(self.test_pairs[off + np.arange(len(ss))])
+        if cand_s:
+            ss, k = np.concatenate(cand_s), np.concatenate(cand_k)
+            ga, gb = self.a[k], self.b[k]
+            ca, cb = _gather(centre, ga, ss), _gather(centre, gb, ss)
+            d = ca - cb
+            reach = self.sphere[ga] + self.sphere[gb] + self.free_at[k]
+            keep = (d * d).sum(0) < reach * reach
+            ss, k, ga, gb, ca, cb = ss[keep], k[keep], ga[keep], gb[keep], ca[:, keep], cb[:, keep]
+            ua, ub = _gather(direction, ga, ss), _gather(direction, gb, ss)
+            dist = _segment_distance(ca, ua, self.half[ga], cb, ub, self.half[gb])
+            dist -= self.radius[ga] + self.radius[gb]
+            free = dist > self.free_at[k]
+            exact = self.radius_in[ga] == self.radius[ga]
+            exact &= (self.half_in[ga] == self.half[ga]) & (self.radius_in[gb] == self.radius[gb])
+            exact &= self.half_in[gb] == self.half[gb]
+            col = exact & (dist < self.hit_at[k])
+            i = np.nonzero(~free & ~exact)[0]
+            if len(i):
+                ga_i, gb_i = ga[i], gb[i]
+                inner = _segment_distance(
+                    ca[:, i], ua[:, i], self.half_in[ga_i], cb[:, i], ub[:, i], self.half_in[gb_i]
+                )
+                col[i] = inner - self.radius_in[ga_i] - self.radius_in[gb_i] < self.hit_at[k[i]]
+            hit[ss[col]] = True
+            open_ = ~free & ~col
+            undecided_s.append(ss[open_])
+            undecided_k.append(k[open_])
+        if undecided_s:
+            us, uk = np.concatenate(undecided_s), np.concatenate(undecided_k)
+        else:
+            us = uk = np.zeros(0, np.intp)
+        return hit, us, self.pair_id[uk]
+
+
+def _gather(
+    a: npt.NDArray[np.float64], rows: npt.NDArray[np.intp], states: npt.NDArray[np.intp]
+) -> npt.NDArray[np.float64]:
+    """``a[rows[i], :, states[i]]`` for ``a`` (R, 3, N), as (3, K)."""
+    n = a.shape[2]
+    flat = a.reshape(-1)
+    base = rows * (3 * n) + states
+    return np.stack([flat.take(base), flat.take(base + n), flat.take(base + 2 * n)])
+
+
+def _collide_static(gm: pin.GeometryModel, gd: pin.GeometryData, pair: int) -> bool:
+    """Coal's verdict on a pair of geometries that do not move with the joints."""
+    p = gm.collisionPairs[pair]
+    ga, gb = gm.geometryObjects[p.first], gm.geometryObjects[p.second]
+    result = coal.CollisionResult()
+    coal.collide(
+        ga.geometry,
+        _to_coal(ga.placement),
+        gb.geometry,
+        _to_coal(gb.placement),
+        gd.collisionRequests[pair],
+        result,
+    )
+    return result.isCollision()
 
 
 def _to_coal(m: pin.SE3) -> coal.Transform3s:
