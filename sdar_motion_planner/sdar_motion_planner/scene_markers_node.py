@@ -4,17 +4,22 @@ Everything comes from topics the suite already has: the objects from ``/sdar/obj
 goal from ``/sdar/goal_arrangement`` (latched) or the ``instance_file`` parameter, the step and
 its buffer assignments from the Rearrange action's feedback topic, and the planned TCP path of
 each arm from the trajectories the shim sends to the drivers (accumulated over the step's
-segments). Drawing is :mod:`markers`; this node only converts and publishes at ``rate``.
+segments). The dependency graph is SDAR-T's for the arrangement seen: footprint edges with the
+cell's table clearance and grasp-room edges from the cell's gripper, objects within the
+execution tolerance of their goals counting as done. Drawing is :mod:`markers`; this node only
+converts and publishes at ``rate`` (wall clock, so that a paused simulation still shows).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -22,6 +27,7 @@ from sdar_description.cell import load_cell
 from sdar_description.config_paths import default_cell_file
 from sdar_task_planner.arrangement import Pose2
 from sdar_task_planner.conversions import arrangement_from_msg
+from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.instance_io import load_instance
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -49,6 +55,9 @@ class SceneMarkersNode(Node):
         super().__init__("scene_markers")
         p = self._read_parameters()
         self.cell = load_cell(Path(p["cell_file"] or default_cell_file()))
+        self._grasp_room = GraspRoom(self.cell)
+        self._position_tol = p["position_tolerance"]
+        self._angle_tol = p["angle_tolerance"]
         self._objects: dict = {}
         self._poses: dict[int, Pose2] = {}
         self._goal: dict[int, Pose2] = {}
@@ -73,7 +82,9 @@ class SceneMarkersNode(Node):
             self.create_subscription(
                 JointTrajectory, topic, lambda m, arm=arm: self._on_trajectory(arm, m), 10
             )
-        self.create_timer(1.0 / p["rate"], self._publish)
+        # Stamps in ROS time (/clock with use_sim_time, like /tf); the rate on the wall clock.
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / p["rate"], self._publish, clock=wall)
 
     def _read_parameters(self) -> dict:
         def declare(name, default, description, **ranges):
@@ -89,6 +100,22 @@ class SceneMarkersNode(Node):
             ),
             "rate": declare(
                 "rate", 5.0, "/sdar/markers rate [Hz, wall].", from_value=0.1, to_value=100.0
+            ),
+            "position_tolerance": declare(
+                "position_tolerance",
+                0.01,
+                "Distance [m] under which an object counts as at its goal (the task "
+                "planner's execution_position_tolerance).",
+                from_value=0.0,
+                to_value=0.1,
+            ),
+            "angle_tolerance": declare(
+                "angle_tolerance",
+                0.05,
+                "Yaw error [rad] under which an object counts as at its goal (the task "
+                "planner's execution_angle_tolerance).",
+                from_value=0.0,
+                to_value=3.2,
             ),
             "left_prefix": declare("left_prefix", "left_", "tf_prefix of the left driver."),
             "right_prefix": declare("right_prefix", "right_", "tf_prefix of the right driver."),
@@ -153,8 +180,17 @@ class SceneMarkersNode(Node):
             goal={i: g for i, g in self._goal.items() if i in self._objects},
             buffers=dict(self._buffers),
             tcp_paths={a: np.concatenate(p) for a, p in self._paths.items() if p},
+            margin=self.cell.tabletop.clearance,
+            grasp_room=self._grasp_room,
+            position_tol=self._position_tol,
+            angle_tol=self._angle_tol,
         )
-        self._pub.publish(marker_array(scene_markers(state), self.get_clock().now().to_msg()))
+        try:
+            specs = scene_markers(state)
+        except (ValueError, KeyError) as err:  # an arrangement the grasp model cannot read
+            self.get_logger().warn(f"grasp-room edges left out: {err}", throttle_duration_sec=5.0)
+            specs = scene_markers(dataclasses.replace(state, grasp_room=None))
+        self._pub.publish(marker_array(specs, self.get_clock().now().to_msg()))
 
 
 def main(args: list[str] | None = None) -> None:
