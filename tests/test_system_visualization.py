@@ -186,16 +186,20 @@ def _start_markers_node(launch, tmp_path, **params):
 def test_markers_show_objects_goals_graph_and_the_planned_tcp_path(
     launch, client_node, cell, tmp_path
 ):
-    from helpers import running_example
-    from sdar_motion_planner.markers import arm_tcp_path, dependency_edges
+    from sdar_motion_planner.markers import arm_tcp_path, dependency_edges, room_only_edges
     from sdar_task_planner.conversions import arrangement_to_msg
+    from sdar_task_planner.generators import generate
+    from sdar_task_planner.grasp_constraints import GraspRoom
+    from sdar_task_planner.instance_io import save_instance
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from visualization_msgs.msg import Marker, MarkerArray
 
     from sdar_interfaces.msg import Arrangement
 
-    instance = running_example()
-    path = REPO / "config" / "instances" / "running_example.yaml"
+    # Crowded enough for cycles and for grasp-room edges that are not footprint edges.
+    instance = generate("M", 12, 1, cell.tabletop)
+    path = tmp_path / "instance.yaml"
+    save_instance(instance, path)
     proc = _start_markers_node(launch, tmp_path, instance_file=str(path), rate=20.0)
     try:
         got: dict = {}
@@ -226,11 +230,24 @@ def test_markers_show_objects_goals_graph_and_the_planned_tcp_path(
             assert m.header.frame_id == "table"
             counts[m.ns] = counts.get(m.ns, 0) + 1
         n = len(instance.objects)
-        graph, cycles = dependency_edges(instance.objects, instance.start, instance.goal)
-        assert cycles, "the running example has cycles"
+        # The graph SDAR-T plans with: the cell's clearance, grasp-room edges of its gripper,
+        # "at the goal" within the execution tolerance (the node's defaults).
+        graph, cycles = dependency_edges(
+            instance.objects,
+            instance.start,
+            instance.goal,
+            margin=cell.tabletop.clearance,
+            grasp_room=GraspRoom(cell),
+            position_tol=0.01,
+            angle_tol=0.05,
+        )
+        assert cycles, "the instance has cycles"
         assert counts["objects"] == n and counts["object_labels"] == n
         assert counts["goals"] == n and counts["goal_labels"] == n
         assert counts["graph_footprint"] == len(graph.edges())
+        room = room_only_edges(graph)
+        assert room, "the instance has grasp-room edges"
+        assert counts["graph_room"] == counts["graph_room_heads"] == len(room)
         assert counts["tcp_paths"] == 1
         tcp = next(m for m in markers if m.ns == "tcp_paths")
         # Each segment sent is appended to the step's path (the test sent this one repeatedly).
@@ -364,24 +381,95 @@ def test_a_live_run_is_recorded_to_mcap_and_reads_back(launch, client_node, cell
     assert 0.0 < summary.duration_s < 120.0
 
 
-DEMO_RECORDING = REPO / "out" / "demo" / "run.mcap"
+# A demo-sized run that fits the system-test budget on a loaded 2-core machine: one
+# synchronous step (10 s of motion). The 4-object instances take 28-38 s of motion; with the
+# simulation slowed by the load that made the demo run 2 min and more.
+DEMO_INSTANCE = {"SDAR_DEMO_CATEGORY": "S", "SDAR_DEMO_OBJECTS": "2", "SDAR_DEMO_SEED": "2"}
+DEMO_TIMEOUT = 240.0  # [s] the whole demo, start-up to summary.json
+# Topics published all the time while the cell runs: the recording has them over the whole run.
+CONTINUOUS_TOPICS = ("/joint_states", "/tf", "/sdar/objects", "/sdar/markers")
 
 
-@pytest.mark.skipif(not DEMO_RECORDING.exists(), reason="make demo has not been run here")
-def test_the_demo_recording_reads_back():
-    """`make demo` leaves out/demo/run.mcap: every topic of a run, over the run's time."""
+def _run_demo(out, log_path) -> int:
+    """tools/demo.py on the small instance into ``out``; its exit code."""
+    env = dict(os.environ, SDAR_DEMO_OUT=str(out), SDAR_DEMO_FRAMES="0", **DEMO_INSTANCE)
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, str(REPO / "tools" / "demo.py")],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
+        try:
+            return proc.wait(DEMO_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGINT)  # the demo stops its nodes on the way out
+            proc.wait(PROCESS_EXIT_TIMEOUT * 3)
+            pytest.fail(f"the demo took longer than {DEMO_TIMEOUT} s:\n{log_path.read_text()}")
+
+
+def test_the_demo_records_its_run_to_mcap_and_reads_it_back(cell, tmp_path):
+    """`make demo` leaves run.mcap: every topic of the run, over the run's whole time."""
     import json
 
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from sdar_motion_planner.recording import TOPICS, summarize
 
-    summary = summarize(DEMO_RECORDING)
+    out = tmp_path / "demo"
+    log_path = tmp_path / "demo.log"
+    code = _run_demo(out, log_path)
+    log = log_path.read_text()
+    assert (out / "summary.json").exists(), log
+    demo = json.loads((out / "summary.json").read_text())
+    recording = demo["recording"]
+    assert recording is not None and recording["finished"], log  # SIGINT finished the file
+    summary = summarize(out / "run.mcap")
+    assert recording["topics"] == dict(sorted(summary.counts.items()))
+    assert (recording["start_ns"], recording["end_ns"]) == (summary.start_ns, summary.end_ns)
+
+    # Every topic, the latched ones once (one publisher each).
     for topic in TOPICS:
         assert summary.counts.get(topic, 0) > 0, (topic, summary.counts)
     assert summary.counts["/robot_description"] == summary.counts["/tf_static"] == 1
-    demo = json.loads((DEMO_RECORDING.parent / "summary.json").read_text())
-    steps = demo["steps"]
-    assert summary.counts["/left_scaled_joint_trajectory_controller/joint_trajectory"] >= steps
-    # The recording spans the run: at least the executed motion (wall clock, sped up by the
-    # real-time factor), at most the whole demo's wall time.
-    assert demo["execution_time_s"] / max(demo["real_time_factor"], 1.0) <= summary.duration_s
-    assert summary.duration_s <= demo["wall_time_s"] + 30.0
+    steps = len(json.loads((out / "plan.json").read_text())["steps"])
+    assert steps >= 1, log
+    for arm in cell.arms:  # every step sends each arm's segments to its driver
+        topic = f"/{arm}_scaled_joint_trajectory_controller/joint_trajectory"
+        assert summary.counts[topic] >= steps, (topic, summary.counts)
+    assert summary.counts["/sdar/rearrange/_action/feedback"] >= 2 * steps  # phases per step
+
+    # The recording covers the run: the continuous topics from before the goal was sent
+    # until after its result came (log times are the recorder's wall clock).
+    assert summary.start_ns <= demo["goal_sent_ns"] < demo["result_ns"] <= summary.end_ns
+    reader = make_reader(open(out / "run.mcap", "rb"), decoder_factories=[DecoderFactory()])
+    first: dict[str, int] = {}
+    last: dict = {}
+    topics = [*CONTINUOUS_TOPICS, "/tf_static"]
+    for _, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
+        first.setdefault(channel.topic, message.log_time)
+        last[channel.topic] = (message.log_time, decoded)
+    for topic in CONTINUOUS_TOPICS:
+        assert first[topic] <= demo["goal_sent_ns"], topic
+        assert last[topic][0] >= demo["result_ns"], topic
+    # ... and what they hold: every link of the cell on /tf_static + /tf, the objects and
+    # their markers.
+    frames = {"table"} | {
+        t.child_frame_id for topic in ("/tf_static", "/tf") for t in last[topic][1].transforms
+    }
+    assert frames == set(CellState(cell).links)
+    objects = last["/sdar/objects"][1].objects
+    assert len(objects) == int(DEMO_INSTANCE["SDAR_DEMO_OBJECTS"])
+    namespaces = {m.ns for m in last["/sdar/markers"][1].markers}
+    assert {"objects", "object_labels", "goals", "goal_labels"} <= namespaces
+
+    # The dependency-graph pictures of the executed plan, as `sdar plan --figures` writes them.
+    assert demo["figures"] == ["figures/graph_start.png"] + [
+        f"figures/step_{k:03d}.png" for k in range(steps)
+    ]
+    assert all((out / f).stat().st_size > 0 for f in demo["figures"])
+    # The exit code says whether every object reached its goal. Not required here: this is the
+    # recording's test (the end-to-end tests are the planner's and the execution's), and under
+    # load the shim's path check has aborted this small run too (see the README).
+    assert code == (0 if demo["success"] else 1), log

@@ -1,19 +1,24 @@
 """make demo: a 12-object mixed instance rearranged in MuJoCo by every node as its own process.
 
-Starts sim_bridge_node (MuJoCo, the UR driver topics, headless frames),
-ur_driver_shim_node, motion_planner_node and task_planner_node, sends one
-Rearrange goal in EXECUTE mode over DDS, prints progress per step and a
-summary, and writes out/demo/: the executed plan (sdar-plan/1), the frames of
-the execution and an animated GIF of them, top-down pictures of the start (with
-the dependency graph), goal and final arrangements, and summary.json. Exits 0
-only when every object is within tolerance of its goal in the simulation; stops
-every process it started.
+Starts the recorder (MCAP of the whole run), sim_bridge_node (MuJoCo, the UR driver topics),
+ur_driver_shim_node, motion_planner_node, task_planner_node, cell_state_publisher
+(/robot_description, /tf) and scene_markers (/sdar/markers), sends one Rearrange goal in
+EXECUTE mode over DDS, prints progress per step and a summary, and writes out/demo/: the
+executed plan (sdar-plan/1), run.mcap (every topic of the run, opens in Foxglove), the
+dependency-graph pictures of the executed plan (figures/, as ``sdar plan --figures``), the
+frames of the execution and an animated GIF of them, top-down pictures of the start (with the
+dependency graph), goal and final arrangements, and summary.json (with the recording's
+message counts per topic and time range). Exits 0 only when every object is within tolerance
+of its goal in the simulation; stops every process it started.
 
 Frames (640 x 480, UR5e and 2F-85 meshes) come from a headless replay of the executed plan
 in the mesh simulation after the run (SDAR_DEMO_LIVE_FRAMES=1: rendered live by the bridge).
 
 Environment: SDAR_DEMO_RTF (real-time factor of the simulation, default 2),
-SDAR_DEMO_SEED (instance seed, default 1), ROS_DOMAIN_ID (default 42).
+SDAR_DEMO_CATEGORY (instance category, default M), SDAR_DEMO_OBJECTS (number of objects,
+default 12), SDAR_DEMO_SEED (instance seed, default 1), SDAR_DEMO_OUT (output directory,
+default out/demo; emptied first), SDAR_DEMO_FRAMES (0: no frames and no GIF, default 1),
+ROS_DOMAIN_ID (default 42).
 """
 
 from __future__ import annotations
@@ -25,10 +30,12 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "out" / "demo"
+OUT = Path(os.environ.get("SDAR_DEMO_OUT", REPO / "out" / "demo")).resolve()
+RECORDING = "run.mcap"
 NODE_START_TIMEOUT = 30.0
 REARRANGE_TIMEOUT = 1800.0
 POSITION_TOL = 0.01  # [m] within the task planner's execution tolerance
@@ -167,6 +174,44 @@ def _gif(frames_dir: Path, path: Path, *, every: int = 1, width: int = 640) -> i
     return len(images)
 
 
+def _prepare_out() -> None:
+    """An empty OUT; refuses to empty a directory that no demo wrote."""
+    import shutil
+
+    if OUT.exists():
+        if any(OUT.iterdir()) and not (OUT / "instance.yaml").exists():
+            raise SystemExit(
+                f"[demo] error: {OUT} is not empty and holds no instance.yaml of an earlier "
+                "demo; refusing to delete it (set SDAR_DEMO_OUT to a new directory)"
+            )
+        shutil.rmtree(OUT)
+    (OUT / "frames").mkdir(parents=True)
+
+
+def _recorder_ready(node) -> bool:
+    """True once the recorder subscribes to the feedback and /joint_states (it sees the run)."""
+    from sdar_motion_planner.recording import FEEDBACK_TOPIC
+
+    return all(
+        any(i.node_name == "recorder" for i in node.get_subscriptions_info_by_topic(topic))
+        for topic in (FEEDBACK_TOPIC, "/joint_states")
+    )
+
+
+def _recording_summary(path: Path) -> dict | None:
+    """Messages per topic and time range of the run's MCAP file (None without a file)."""
+    from mcap.reader import make_reader
+    from sdar_motion_planner.recording import summarize
+
+    if not path.exists():
+        return None
+    with open(path, "rb") as f:
+        finished = make_reader(f).get_summary() is not None
+    out = summarize(path).as_dict()
+    out.update(file=path.name, finished=finished)
+    return out
+
+
 def _errors(goal, arrangement) -> dict[int, tuple[float, float]]:
     seen = {o.id: o.pose for o in arrangement.objects}
     out = {}
@@ -180,47 +225,59 @@ def _errors(goal, arrangement) -> dict[int, tuple[float, float]]:
     return out
 
 
-def main() -> int:
-    """Run the demo; exit 0 only when every object ends within tolerance of its goal."""
-    import shutil
+@dataclass(frozen=True, slots=True)
+class DemoOptions:
+    """What the environment asks of the demo (see the module docstring)."""
 
-    import rclpy
-    from rclpy.action import ActionClient
-    from sdar_description.cell import load_cell
-    from sdar_motion_planner.validate import PlanViolation, validate_plan
-    from sdar_task_planner.arrangement import Pose2
-    from sdar_task_planner.conversions import arrangement_to_msg
-    from sdar_task_planner.dependency_graph import build_dependency_graph
-    from sdar_task_planner.generators import generate
-    from sdar_task_planner.instance_io import save_instance
+    category: str = "M"
+    objects: int = 12
+    seed: int = 1
+    real_time_factor: float = 2.0
+    frames: bool = True
+    live_frames: bool = False
 
-    from sdar_interfaces.action import Rearrange
-    from sdar_interfaces.msg import Arrangement
+    @classmethod
+    def from_environment(cls) -> DemoOptions:
+        """The options of the SDAR_DEMO_* variables; ValueError with the variable's name."""
+        env, default = os.environ, cls()
+        try:
+            options = cls(
+                category=env.get("SDAR_DEMO_CATEGORY", default.category),
+                objects=int(env.get("SDAR_DEMO_OBJECTS", default.objects)),
+                seed=int(env.get("SDAR_DEMO_SEED", default.seed)),
+                real_time_factor=float(env.get("SDAR_DEMO_RTF", default.real_time_factor)),
+                frames=env.get("SDAR_DEMO_FRAMES", "1") != "0",
+                live_frames=env.get("SDAR_DEMO_LIVE_FRAMES", "0") == "1",
+            )
+        except ValueError as err:
+            raise ValueError(f"SDAR_DEMO_OBJECTS/SEED/RTF must be numbers: {err}") from None
+        if options.objects < 1 or not options.real_time_factor > 0:
+            raise ValueError(
+                f"SDAR_DEMO_OBJECTS must be >= 1 and SDAR_DEMO_RTF > 0, got "
+                f"{options.objects} and {options.real_time_factor}"
+            )
+        return options
 
-    if OUT.exists():
-        shutil.rmtree(OUT)
+
+@dataclass(slots=True)
+class RunOutcome:
+    """What the live part of the demo saw."""
+
+    result: object | None = None  # Rearrange result (wrapped), None when none came
+    final: object | None = None  # the last /sdar/objects after the run
+    goal_sent_ns: int = 0  # [ns since the epoch] wall clock
+    result_ns: int = 0
+    wall_s: float = 0.0
+    error: str = ""
+
+
+def _start_cell(procs: list, env: dict, options: DemoOptions, instance_file: Path) -> None:
+    """Every node after the recorder; appended to ``procs`` as they start."""
     frames = OUT / "frames"
-    frames.mkdir(parents=True)
-    cell = load_cell(REPO / "config" / "cell.yaml")
-    seed = int(os.environ.get("SDAR_DEMO_SEED", "1"))
-    rtf = float(os.environ.get("SDAR_DEMO_RTF", "2.0"))
-    instance = generate("M", 12, seed, cell.tabletop)
-    instance_file = OUT / "instance.yaml"
-    save_instance(instance, instance_file)
-    print(f"[demo] instance {instance.name}: 12 objects, mixed chains and cycles")
-    env = dict(
-        os.environ,
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "42"),
-        MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"),
-    )
-    os.environ.update(env)
-    plan_file = OUT / "plan.json"
     # UR5e and 2F-85 meshes at 640 x 480 from the camera that shows the whole table. By
     # default the frames come from a headless replay of the executed plan afterwards: a mesh
     # frame costs 0.2-3 s of CPU rendering, and rendered live in the bridge's physics thread
     # it stalled /joint_states past the shim's 5 s watchdog on a loaded machine.
-    live = os.environ.get("SDAR_DEMO_LIVE_FRAMES", "0") == "1"
     live_render = (
         {
             "render_dir": str(frames),
@@ -228,41 +285,68 @@ def main() -> int:
             "render_camera": FRAME_CAMERA,
             "render_size": list(FRAME_SIZE),
         }
-        if live
+        if options.live_frames
         else {}
     )
-    procs = [
+    procs.append(
         _start(
             "sdar_sim_bridge",
             "sim_bridge_node",
             env,
             instance_file=str(instance_file),
-            real_time_factor=rtf,
-            state_rate=125.0,  # four Python nodes faster than real time: the shim needs 50 Hz
+            real_time_factor=options.real_time_factor,
+            state_rate=125.0,  # Python nodes faster than real time: the shim needs 50 Hz
             **live_render,
-        ),
-        _start("sdar_ur_driver_shim", "ur_driver_shim_node", env, use_sim_time=True),
-        _start("sdar_motion_planner", "motion_planner_node", env),
-        _start("sdar_task_planner", "task_planner_node", env, use_sim_time=True, output_dir=OUT),
-    ]
-    print(
-        f"[demo] started sim_bridge_node (real-time factor {rtf}), ur_driver_shim_node, "
-        "motion_planner_node, task_planner_node; logs in out/demo/*.log"
+        )
     )
-    wrapped = final = None
+    procs.append(_start("sdar_ur_driver_shim", "ur_driver_shim_node", env, use_sim_time=True))
+    procs.append(_start("sdar_motion_planner", "motion_planner_node", env))
+    procs.append(
+        _start("sdar_task_planner", "task_planner_node", env, use_sim_time=True, output_dir=OUT)
+    )
+    # What RViz and Foxglove show: stamped in simulated time like /joint_states.
+    procs.append(_start("sdar_description", "cell_state_publisher", env, use_sim_time=True))
+    procs.append(
+        _start(
+            "sdar_motion_planner",
+            "scene_markers",
+            env,
+            use_sim_time=True,
+            instance_file=str(instance_file),
+        )
+    )
+    print(
+        f"[demo] started recorder ({RECORDING}), sim_bridge_node (real-time factor "
+        f"{options.real_time_factor}), ur_driver_shim_node, motion_planner_node, "
+        f"task_planner_node, cell_state_publisher, scene_markers; logs in {OUT}/*.log"
+    )
+
+
+def _rearrange(instance, plan_file: Path) -> RunOutcome:
+    """Send the EXECUTE goal once every node is up; wait for its result and a last look."""
+    import rclpy
+    from rclpy.action import ActionClient
+    from sdar_task_planner.conversions import arrangement_to_msg
+
+    from sdar_interfaces.action import Rearrange
+    from sdar_interfaces.msg import Arrangement
+
+    outcome = RunOutcome()
+    rclpy.init()
+    node = rclpy.create_node("sdar_demo")
     try:
-        rclpy.init()
-        node = rclpy.create_node("sdar_demo")
         seen: dict = {}
         node.create_subscription(
             Arrangement, "/sdar/objects", lambda m: seen.__setitem__("latest", m), 10
         )
         client = ActionClient(node, Rearrange, "/sdar/rearrange")
-        if not client.wait_for_server(timeout_sec=NODE_START_TIMEOUT) or not _spin_until(
-            node, lambda: "latest" in seen, NODE_START_TIMEOUT
+        if not (
+            client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
+            and _spin_until(node, lambda: "latest" in seen, NODE_START_TIMEOUT)
+            and _spin_until(node, lambda: _recorder_ready(node), NODE_START_TIMEOUT)
         ):
-            print("[demo] error: the nodes did not come up (see out/demo/*.log)", file=sys.stderr)
-            return 1
+            outcome.error = f"the nodes did not come up (see {OUT}/*.log)"
+            return outcome
         goal = Rearrange.Goal(
             goal=arrangement_to_msg(instance.objects, instance.goal),
             mode=Rearrange.Goal.EXECUTE,
@@ -283,33 +367,97 @@ def main() -> int:
                 )
 
         t0 = time.monotonic()
+        outcome.goal_sent_ns = time.time_ns()
         future = client.send_goal_async(goal, feedback_callback=on_feedback)
         _spin_until(node, future.done, NODE_START_TIMEOUT)
         handle = future.result() if future.done() else None
         if handle is None or not handle.accepted:
-            print("[demo] error: Rearrange goal not accepted", file=sys.stderr)
-            return 1
+            outcome.error = "Rearrange goal not accepted"
+            return outcome
         result_future = handle.get_result_async()
         _spin_until(node, result_future.done, REARRANGE_TIMEOUT)
-        wall = time.monotonic() - t0
-        if result_future.done():
-            wrapped = result_future.result()
-            seen.clear()
-            _spin_until(node, lambda: "latest" in seen, 5.0)  # a fresh look at the table
-            time.sleep(0.5)
-            _spin_until(node, lambda: False, 0.5)
-            final = seen.get("latest")
+        outcome.result_ns = time.time_ns()
+        outcome.wall_s = time.monotonic() - t0
+        if not result_future.done():
+            outcome.error = "no Rearrange result in time"
+            return outcome
+        outcome.result = result_future.result()
+        seen.clear()
+        _spin_until(node, lambda: "latest" in seen, 5.0)  # a fresh look at the table
+        time.sleep(0.5)
+        _spin_until(node, lambda: False, 0.5)
+        outcome.final = seen.get("latest")
         client.destroy()
+        return outcome
+    finally:
         node.destroy_node()
-        rclpy.shutdown()
+        rclpy.try_shutdown()
+
+
+def main() -> int:
+    """Run the demo; exit 0 only when every object ends within tolerance of its goal."""
+    try:
+        options = DemoOptions.from_environment()
+    except ValueError as err:
+        print(f"[demo] error: {err}", file=sys.stderr)
+        return 2
+    _prepare_out()
+    env = dict(
+        os.environ,
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "42"),
+        MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"),
+    )
+    os.environ.update(env)
+    # The recorder first, so that it is up before anything publishes; SIGINT (from
+    # _stop_all) makes it finish the file.
+    procs = [_start("sdar_motion_planner", "recorder", env, output=str(OUT / RECORDING))]
+    try:
+        from sdar_description.cell import load_cell
+        from sdar_task_planner.generators import generate
+        from sdar_task_planner.instance_io import save_instance
+
+        cell = load_cell(REPO / "config" / "cell.yaml")
+        instance = generate(options.category, options.objects, options.seed, cell.tabletop)
+        instance_file = OUT / "instance.yaml"
+        save_instance(instance, instance_file)
+        print(
+            f"[demo] instance {instance.name}: {options.objects} objects "
+            f"(category {options.category}, seed {options.seed})"
+        )
+        plan_file = OUT / "plan.json"
+        _start_cell(procs, env, options, instance_file)
+        outcome = _rearrange(instance, plan_file)
     finally:
         _stop_all(procs)
-    if wrapped is None:
-        print("[demo] error: no Rearrange result in time", file=sys.stderr)
+    recording = _recording_summary(OUT / RECORDING)
+    if recording is not None:
+        print(
+            f"[demo] recorded {recording['messages']} messages on {len(recording['topics'])} "
+            f"topics over {recording['duration_s']:.1f} s into {OUT / RECORDING}"
+            + ("" if recording["finished"] else " (file NOT finished: no summary section)")
+        )
+    if outcome.result is None:
+        print(f"[demo] error: {outcome.error}", file=sys.stderr)
         return 1
-    result = wrapped.result
-    replay = None if live else _replay_frames(plan_file, instance, cell, frames)
-    n_frames = _gif(frames, OUT / "execution.gif")
+    return _report(options, cell, instance, plan_file, outcome, recording)
+
+
+def _report(options, cell, instance, plan_file: Path, outcome: RunOutcome, recording) -> int:
+    """Pictures, frames, validation, summary.json; the exit code."""
+    from sdar_motion_planner.figures import write_plan_figures
+    from sdar_motion_planner.validate import PlanViolation, validate_plan
+    from sdar_task_planner.arrangement import Pose2
+    from sdar_task_planner.dependency_graph import build_dependency_graph
+
+    from sdar_interfaces.action import Rearrange
+
+    result, final = outcome.result.result, outcome.final
+    frames = OUT / "frames"
+    replay = None
+    if options.frames and not options.live_frames:
+        replay = _replay_frames(plan_file, instance, cell, frames)
+    n_frames = _gif(frames, OUT / "execution.gif") if options.frames else 0
     graph = build_dependency_graph(
         instance.objects, instance.start, instance.goal, margin=cell.tabletop.clearance
     )
@@ -335,6 +483,8 @@ def main() -> int:
         )
     at_goal = bool(errors) and all(d < POSITION_TOL and a < ANGLE_TOL for d, a in errors.values())
     doc = json.loads(plan_file.read_text()) if plan_file.exists() else {"steps": [], "metrics": {}}
+    # Dependency graphs of the executed plan (footprint and grasp-room edges), one per step.
+    figures = write_plan_figures(doc, instance, OUT / "figures", cell=cell)
     for step in doc["steps"]:
         moves = ", ".join(
             f"{m['arm']} arm moves {m['object']}{' to a buffer' if m['buffer'] else ''}"
@@ -356,6 +506,7 @@ def main() -> int:
             verdict = f"FAILS sdar validate: {err}"
     m = result.metrics
     worst = max((d for d, _ in errors.values()), default=math.inf)
+    rtf = options.real_time_factor
     summary = {
         "instance": instance.name,
         "status": result.status,
@@ -370,13 +521,17 @@ def main() -> int:
         "planning_time_s": round(m.plan_time_s, 3),
         "step_plan_times_s": doc.get("metrics", {}).get("step_plan_times_s"),
         "execution_time_s": round(m.execution_time_s, 2),
-        "wall_time_s": round(wall, 2),
+        "wall_time_s": round(outcome.wall_s, 2),
+        "goal_sent_ns": outcome.goal_sent_ns,
+        "result_ns": outcome.result_ns,
         "real_time_factor": rtf,
         "final_error_mm": {str(k): round(v[0] * 1000, 1) for k, v in sorted(errors.items())},
         "replanned": replanned,
         "validation": verdict,
         "frames": n_frames,
         "replay": replay,
+        "figures": [str(p.relative_to(OUT)) for p in figures],
+        "recording": recording,
     }
     (OUT / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if result.status != Rearrange.Result.SUCCEEDED:
@@ -392,7 +547,8 @@ def main() -> int:
         f"the plan {verdict}"
     )
     print(
-        f"[demo] wrote {OUT}: plan.json, summary.json, start.png, goal.png, final.png, "
+        f"[demo] wrote {OUT}: plan.json, summary.json, {RECORDING}, figures/ "
+        f"({len(figures)} pictures), start.png, goal.png, final.png, "
         f"execution.gif ({n_frames} frames), frames/"
     )
     if not summary["success"]:
