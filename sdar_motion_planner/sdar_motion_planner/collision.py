@@ -514,30 +514,30 @@ _PREFILTER_CHUNK = 512
 _NEAR_JOINTS = 3
 
 
+Vec3 = tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
+
+
 def _segment_distance(
-    p0: npt.NDArray[np.float64],
-    u0: npt.NDArray[np.float64],
-    h0: npt.NDArray[np.float64],
-    p1: npt.NDArray[np.float64],
-    u1: npt.NDArray[np.float64],
-    h1: npt.NDArray[np.float64],
+    p0: Vec3, u0: Vec3, h0: npt.NDArray[np.float64], p1: Vec3, u1: Vec3, h1: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]:
-    """Distances (K,) between segments ``p + t u``, ``|t| <= h`` (``u`` unit), (3, K) each.
+    """Distances (K,) between segments ``p + t u``, ``|t| <= h`` (``u`` unit), by component.
 
     The closest points of the convex problem (Ericson, Real-Time Collision Detection
     5.1.9): the unconstrained ``s``, clamped; ``t`` for it, clamped; ``s`` again.
     """
-    r = p0 - p1
-    b = (u0 * u1).sum(0)
-    c = (u0 * r).sum(0)
-    f = (u1 * r).sum(0)
+    rx, ry, rz = p0[0] - p1[0], p0[1] - p1[1], p0[2] - p1[2]
+    b = u0[0] * u1[0] + u0[1] * u1[1] + u0[2] * u1[2]
+    c = u0[0] * rx + u0[1] * ry + u0[2] * rz
+    f = u1[0] * rx + u1[1] * ry + u1[2] * rz
     den = 1.0 - b * b
     s = np.divide(b * f - c, den, out=np.zeros_like(den), where=den > 1e-12)
     s = np.clip(s, -h0, h0)
     t = np.clip(b * s + f, -h1, h1)
     s = np.clip(b * t - c, -h0, h0)
-    d = r + s * u0 - t * u1
-    return np.sqrt((d * d).sum(0))
+    dx = rx + s * u0[0] - t * u1[0]
+    dy = ry + s * u0[1] - t * u1[1]
+    dz = rz + s * u0[2] - t * u1[2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @dataclass(frozen=True, slots=True)
@@ -639,25 +639,30 @@ class _Prefilter:
         self.n_geoms = n_geoms
         objects = gm.geometryObjects
         joint = np.array([go.parentJoint for go in objects])
-        placements = [go.placement for go in objects]
+        # Internal order: static geometries first, then joint by joint, boxes last in each
+        # joint's block, so that each block is a slice.
+        order = np.lexsort((shapes.is_box, joint))
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(n_geoms)
+        self.gid = order  # internal index -> geometry id
+        joint = joint[order]
+        placements = [objects[int(g)].placement for g in order]
         pos = np.array([m.translation for m in placements])
         rot = np.array([m.rotation for m in placements])
-        axis = np.einsum("gij,gj->gi", rot, shapes.axis)
-        half, radius = shapes.half, shapes.radius
-        half_in, radius_in, extent, is_box = (
-            shapes.half_in,
-            shapes.radius_in,
-            shapes.extent,
-            shapes.is_box,
-        )
+        axis = np.einsum("gij,gj->gi", rot, shapes.axis[order])
+        half, radius = shapes.half[order], shapes.radius[order]
+        half_in, radius_in = shapes.half_in[order], shapes.radius_in[order]
+        extent, is_box = shapes.extent[order], shapes.is_box[order]
+        is_object, is_linkage = shapes.is_object[order], shapes.is_linkage[order]
         self.joint, self.pos, self.rot, self.axis = joint, pos, rot, axis
         self.half, self.radius, self.half_in, self.radius_in = half, radius, half_in, radius_in
         self.sphere = half + radius
-        self.moving = np.nonzero(joint > 0)[0]
-        m_pos = np.full(n_geoms, -1)
-        m_pos[self.moving] = np.arange(len(self.moving))
-        self.m_pos = m_pos
+        self.exact = (half_in == half) & (radius_in == radius)  # capsules
         static = joint == 0
+        self.n_static = n_static = int(static.sum())
+        self.moving = np.arange(n_static, n_geoms)
+        m_pos = np.arange(n_geoms) - n_static  # negative: static
+        self.m_pos = m_pos
         # Static world AABBs; static boxes square with the world are slabs (the table);
         # static objects form the zone.
         box_e = np.einsum("gij,gj->gi", np.abs(rot), extent)
@@ -665,11 +670,11 @@ class _Prefilter:
         e = np.where(is_box[:, None], box_e, cap_e)
         lo, hi = pos - e, pos + e
         square = np.abs(rot - np.eye(3)).max(axis=(1, 2)) <= 1e-12
-        zone = static & shapes.is_object
+        zone = static & is_object
         slab = static & is_box & square & ~zone
         # Active pairs, the moving geometry first.
         active = np.flatnonzero(layer._active)
-        first, second = layer.pair_ab[active, 0], layer.pair_ab[active, 1]
+        first, second = inverse[layer.pair_ab[active, 0]], inverse[layer.pair_ab[active, 1]]
         swap = joint[first] == 0
         a, b = np.where(swap, second, first), np.where(swap, first, second)
         margin = layer.pair_margin[active]
@@ -681,18 +686,48 @@ class _Prefilter:
         self.free_at = margin + _PREFILTER_BAND  # bounds above this: free
         self.hit_at = margin - _PREFILTER_BAND  # below this: collision
         a, b = self.a, self.b
-        # Per joint: its moving geometries and the rows (centre, axis, box axes) that map
-        # the joint frame [R | p] to their world data.
+        # Per joint block: the rows that map the joint frame [R | p] to its geometries'
+        # centres, axes and (boxes) axes; the rows of extents.
         self.per_joint = []
         for j in range(1, self.nj):
             geoms = np.flatnonzero(joint == j)
             if not len(geoms):
                 continue
+            start, stop = int(geoms[0]), int(geoms[-1]) + 1
             boxes = geoms[is_box[geoms]]
             ones, zeros = np.ones((len(geoms), 1)), np.zeros((len(geoms), 1))
-            rows = [np.hstack([pos[geoms], ones]), np.hstack([axis[geoms], zeros])]
-            rows += [np.hstack([rot[g].T, np.zeros((3, 1))]) for g in boxes]
-            self.per_joint.append((j, geoms, np.concatenate(rows), boxes, extent[boxes]))
+            box_rows = None
+            if len(boxes):
+                box_rows = np.hstack(
+                    [np.concatenate([rot[g].T for g in boxes]), np.zeros((3 * len(boxes), 1))]
+                )
+            self.per_joint.append(
+                (
+                    j,
+                    start,
+                    stop,
+                    np.hstack([pos[geoms], ones]),
+                    np.hstack([axis[geoms], zeros]),
+                    box_rows,
+                    stop - len(boxes),
+                    extent[boxes],
+                )
+            )
+        self.static_centre = pos[:n_static][:, :, None]
+        self.static_axis = axis[:n_static][:, :, None]
+        # The joint placements' rotations are signed permutations on this URDF: each
+        # column then is one column of the parent's, signed (no products).
+        self.joint_cols = []
+        for j in range(self.nj):
+            jr = self.joint_rot[j]
+            cols = []
+            for col in range(3):
+                nz = np.flatnonzero(np.abs(jr[:, col]) > 1e-15)
+                if len(nz) == 1 and abs(abs(jr[nz[0], col]) - 1.0) < 1e-15:
+                    cols.append((int(nz[0]), float(np.sign(jr[nz[0], col]))))
+                else:
+                    cols.append(None)
+            self.joint_cols.append(cols)
         # Slab pairs, per slab: moving rows (None: all of them), pair slots, centre, half.
         self.slabs = []
         for box in np.flatnonzero(slab):
@@ -729,9 +764,9 @@ class _Prefilter:
         far = rest[~near]
         # Clusters: static geometries, upper-arm capsules and held objects alone, the
         # linkage together, every other body by its joint.
-        alone = shapes.alone | static | shapes.is_object
+        alone = shapes.alone[order] | static | is_object
         key = np.where(alone, 2 * self.nj + np.arange(n_geoms), 0)
-        key = np.where(key == 0, joint * 2 + shapes.is_linkage, key)
+        key = np.where(key == 0, joint * 2 + is_linkage, key)
         in_cluster = ~slab & ~zone
         _, cluster = np.unique(np.where(in_cluster, key, -1), return_inverse=True)
         cluster = cluster - (0 if in_cluster.all() else 1)  # -1: slab and zone geometries
@@ -772,61 +807,68 @@ class _Prefilter:
         self.test_start = np.cumsum(self.test_count) - self.test_count
 
     # -- per batch ----------------------------------------------------------------------------
-    def _kinematics(
-        self, q: npt.NDArray[np.float64]
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """Joint frames at q (N, nq): rotations (nj, 3, 3, N), origins (nj, 3, N) [m]."""
+    def _kinematics(self, q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Joint frames at q (N, nq): (nj, 4, 3, N), [j, k] column k of [R | p] [m]."""
         n = len(q)
-        rot = np.empty((self.nj, 3, 3, n))
-        pos = np.empty((self.nj, 3, n))
-        rot[0] = np.eye(3)[:, :, None]
-        pos[0] = 0.0
+        frames = np.empty((self.nj, 4, 3, n))
+        frames[0, :3] = np.eye(3)[:, :, None]
+        frames[0, 3] = 0.0
         qt = np.ascontiguousarray(q.T)
         for j in range(1, self.nj):
-            rp = rot[self.parents[j]]
-            jr, jp = self.joint_rot[j], self.joint_pos[j]
-            pos[j] = pos[self.parents[j]] + rp[:, 0] * jp[0] + rp[:, 1] * jp[1] + rp[:, 2] * jp[2]
-            m = rp[:, 0, None] * jr[0, :, None] + rp[:, 1, None] * jr[1, :, None]
-            m += rp[:, 2, None] * jr[2, :, None]
-            c, s = np.cos(qt[self.q_index[j]]), np.sin(qt[self.q_index[j]])
-            rot[j, :, 0] = m[:, 0] * c + m[:, 1] * s
-            rot[j, :, 1] = m[:, 1] * c - m[:, 0] * s
-            rot[j, :, 2] = m[:, 2]
-        return rot, pos
+            parent = frames[self.parents[j]]
+            jp = self.joint_pos[j]
+            p = frames[j, 3]
+            p[...] = parent[3]
+            for k in range(3):
+                if jp[k] != 0.0:
+                    p += parent[k] * jp[k]
+            cols = []
+            for col, perm in enumerate(self.joint_cols[j]):
+                if perm is not None:
+                    cols.append(parent[perm[0]] if perm[1] > 0 else -parent[perm[0]])
+                else:
+                    jr = self.joint_rot[j][:, col]
+                    cols.append(parent[0] * jr[0] + parent[1] * jr[1] + parent[2] * jr[2])
+            angle = qt[self.q_index[j]]
+            c, s = np.cos(angle), np.sin(angle)
+            np.multiply(cols[0], c, out=frames[j, 0])
+            frames[j, 0] += cols[1] * s
+            np.multiply(cols[1], c, out=frames[j, 1])
+            frames[j, 1] -= cols[0] * s
+            frames[j, 2] = cols[2]
+        return frames
 
     def classify(
         self, q: npt.NDArray[np.float64]
     ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.intp], npt.NDArray[np.intp]]:
         """States that certainly collide (N,), and the undecided (state, pair id) lists."""
         n = len(q)
-        rot, pos = self._kinematics(q)
-        frames = np.concatenate([rot, pos[:, :, None]], axis=2)  # (nj, 3, 4, N)
+        frames = self._kinematics(q)
         # Every geometry's bounding-segment centre and axis (G, 3, N); the moving
-        # geometries' world AABB half sizes (M, 3, N). One matrix product per joint.
+        # geometries' world AABB half sizes (M, 3, N). A matrix product per joint block.
         centre = np.empty((self.n_geoms, 3, n))
         direction = np.empty((self.n_geoms, 3, n))
-        fixed = self.joint == 0
-        centre[fixed] = self.pos[fixed][:, :, None]
-        direction[fixed] = self.axis[fixed][:, :, None]
+        ns = self.n_static
+        centre[:ns] = self.static_centre
+        direction[:ns] = self.static_axis
         e = np.empty((len(self.moving), 3, n))
-        for j, geoms, rows, boxes, ext in self.per_joint:
-            out = np.tensordot(rows, frames[j], axes=([1], [1]))  # (rows, 3, N)
-            k = len(geoms)
-            centre[geoms] = out[:k]
-            u = out[k : 2 * k]
-            direction[geoms] = u
-            m = self.m_pos[geoms]
-            e[m] = self.half[geoms][:, None, None] * np.abs(u)
-            e[m] += self.radius[geoms][:, None, None]
-            if len(boxes):
-                cols = np.abs(out[2 * k :]).reshape(len(boxes), 3, 3, n)
-                e[self.m_pos[boxes]] = (cols * ext[:, :, None, None]).sum(1)
-        c = centre[self.moving]
+        flat_c, flat_u = centre.reshape(self.n_geoms, -1), direction.reshape(self.n_geoms, -1)
+        for j, start, stop, rows_c, rows_u, rows_box, box_start, ext in self.per_joint:
+            fj = frames[j].reshape(4, -1)
+            np.dot(rows_c, fj, out=flat_c[start:stop])
+            np.dot(rows_u, fj, out=flat_u[start:stop])
+            blk = e[start - ns : stop - ns]
+            np.multiply(np.abs(direction[start:stop]), self.half[start:stop, None, None], out=blk)
+            blk += self.radius[start:stop, None, None]
+            if rows_box is not None:
+                cols = np.abs(np.dot(rows_box, fj)).reshape(len(ext), 3, 3, n)
+                e[box_start - ns : stop - ns] = (cols * ext[:, :, None, None]).sum(1)
+        c = centre[ns:]
         hit = np.zeros(n, bool)
         undecided_s: list[npt.NDArray[np.intp]] = []
         undecided_k: list[npt.NDArray[np.intp]] = []
-        cand_s: list[npt.NDArray[np.intp]] = []
-        cand_k: list[npt.NDArray[np.intp]] = []
+        seg_s: list[npt.NDArray[np.intp]] = []  # candidates for the segment test
+        seg_k: list[npt.NDArray[np.intp]] = []
         for rows, slots, box_c, box_h in self.slabs:
             cc = c if rows is None else c[rows]
             ee = e if rows is None else e[rows]
@@ -835,15 +877,17 @@ class _Prefilter:
             if len(s_idx):
                 k = slots[r_idx]
                 g = self.a[k]
-                cm, um = _gather(centre, g, s_idx), _gather(direction, g, s_idx)
+                cx, cy, cz = _gather(centre, g, s_idx)
+                ux, uy, uz = _gather(direction, g, s_idx)
                 reach = np.maximum(self.radius_in[g] + self.hit_at[k], 0.0) ** 2
                 inside = np.zeros(len(k), bool)
                 for sign in (-1.0, 1.0):
-                    out = (
-                        np.abs(cm + (sign * self.half_in[g]) * um - box_c[:, None]) - box_h[:, None]
-                    )
-                    out = np.maximum(out, 0.0)
-                    inside |= (out * out).sum(0) < reach
+                    t = sign * self.half_in[g]
+                    d2 = np.zeros(len(k))
+                    for p, u, i in ((cx, ux, 0), (cy, uy, 1), (cz, uz, 2)):
+                        out = np.maximum(np.abs(p + t * u - box_c[i]) - box_h[i], 0.0)
+                        d2 += out * out
+                    inside |= d2 < reach
                 hit[s_idx[inside]] = True
                 undecided_s.append(s_idx[~inside])
                 undecided_k.append(k[~inside])
@@ -853,56 +897,65 @@ class _Prefilter:
             inz &= self.zone_has[:, None]
             m_idx, s_idx = np.nonzero(inz)
             if len(s_idx):
-                ck = _gather(centre, self.moving[m_idx], s_idx)[:, :, None]
-                ek = _gather(e, m_idx, s_idx)[:, :, None]
+                ck = np.stack(_gather(centre, m_idx + ns, s_idx))[:, :, None]
+                ek = np.stack(_gather(e, m_idx, s_idx))[:, :, None]
                 over = ((ck + ek) > self.zone_glo).all(0) & ((ck - ek) < self.zone_ghi).all(0)
                 slot = self.zone_slot[m_idx]
                 over &= slot >= 0
                 i, z = np.nonzero(over)
-                cand_s.append(s_idx[i])
-                cand_k.append(slot[i, z])
+                seg_s.append(s_idx[i])
+                seg_k.append(slot[i, z])
         if len(self.sphere_a):
             # Bounding spheres of the moving geometries, then of the clusters (float32,
             # the limits padded for its rounding).
-            spheres = np.empty((len(self.moving) + len(self.cl_joint), 3, n), np.float32)
-            spheres[: len(self.moving)] = c
+            n_mov = len(self.moving)
+            spheres = np.empty((n_mov + len(self.cl_joint), 3, n), np.float32)
+            spheres[:n_mov] = c
             if len(self.cl_joint):
-                rc = rot[self.cl_joint]
-                cl = rc[:, :, 0] * self.cl_centre[:, None, 0, None]
-                cl += rc[:, :, 1] * self.cl_centre[:, None, 1, None]
-                cl += rc[:, :, 2] * self.cl_centre[:, None, 2, None]
-                cl += pos[self.cl_joint]
-                spheres[len(self.moving) :] = cl
+                fc = frames[self.cl_joint]
+                cl = fc[:, 3].copy()
+                for k in range(3):
+                    cl += fc[:, k] * self.cl_centre[:, None, k, None]
+                spheres[n_mov:] = cl
             d = spheres[self.sphere_a] - spheres[self.sphere_b]
             d = d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2
             t_idx, s_idx = np.nonzero(d < self.sphere_limit[:, None])
             if len(s_idx):
+                single = t_idx < len(self.near)  # a near pair's own sphere test
+                seg_s.append(s_idx[single])
+                seg_k.append(self.near[t_idx[single]])
+                t_idx, s_idx = t_idx[~single], s_idx[~single]
                 cnt = self.test_count[t_idx]
                 ss = np.repeat(s_idx, cnt)
                 off = np.repeat(self.test_start[t_idx] - (np.cumsum(cnt) - cnt), cnt)
-                cand_s.append(ss)
-                cand_k.append(self.test_pairs[off + np.arange(len(ss))])
-        if cand_s:
-            ss, k = np.concatenate(cand_s), np.concatenate(cand_k)
+                k = self.test_pairs[off + np.arange(len(ss))]
+                ga, gb = self.a[k], self.b[k]
+                ax, ay, az = _gather(centre, ga, ss)
+                bx, by, bz = _gather(centre, gb, ss)
+                reach = self.sphere[ga] + self.sphere[gb] + self.free_at[k]
+                keep = (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2 < reach * reach
+                seg_s.append(ss[keep])
+                seg_k.append(k[keep])
+        if seg_s:
+            ss, k = np.concatenate(seg_s), np.concatenate(seg_k)
             ga, gb = self.a[k], self.b[k]
-            ca, cb = _gather(centre, ga, ss), _gather(centre, gb, ss)
-            d = ca - cb
-            reach = self.sphere[ga] + self.sphere[gb] + self.free_at[k]
-            keep = (d * d).sum(0) < reach * reach
-            ss, k, ga, gb, ca, cb = ss[keep], k[keep], ga[keep], gb[keep], ca[:, keep], cb[:, keep]
-            ua, ub = _gather(direction, ga, ss), _gather(direction, gb, ss)
-            dist = _segment_distance(ca, ua, self.half[ga], cb, ub, self.half[gb])
+            pa, ua = _gather(centre, ga, ss), _gather(direction, ga, ss)
+            pb, ub = _gather(centre, gb, ss), _gather(direction, gb, ss)
+            dist = _segment_distance(pa, ua, self.half[ga], pb, ub, self.half[gb])
             dist -= self.radius[ga] + self.radius[gb]
             free = dist > self.free_at[k]
-            exact = self.radius_in[ga] == self.radius[ga]
-            exact &= (self.half_in[ga] == self.half[ga]) & (self.radius_in[gb] == self.radius[gb])
-            exact &= self.half_in[gb] == self.half[gb]
+            exact = self.exact[ga] & self.exact[gb]
             col = exact & (dist < self.hit_at[k])
-            i = np.nonzero(~free & ~exact)[0]
+            i = np.flatnonzero(~free & ~exact)
             if len(i):
                 ga_i, gb_i = ga[i], gb[i]
                 inner = _segment_distance(
-                    ca[:, i], ua[:, i], self.half_in[ga_i], cb[:, i], ub[:, i], self.half_in[gb_i]
+                    tuple(x[i] for x in pa),
+                    tuple(x[i] for x in ua),
+                    self.half_in[ga_i],
+                    tuple(x[i] for x in pb),
+                    tuple(x[i] for x in ub),
+                    self.half_in[gb_i],
                 )
                 col[i] = inner - self.radius_in[ga_i] - self.radius_in[gb_i] < self.hit_at[k[i]]
             hit[ss[col]] = True
@@ -918,12 +971,12 @@ class _Prefilter:
 
 def _gather(
     a: npt.NDArray[np.float64], rows: npt.NDArray[np.intp], states: npt.NDArray[np.intp]
-) -> npt.NDArray[np.float64]:
-    """``a[rows[i], :, states[i]]`` for ``a`` (R, 3, N), as (3, K)."""
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """``a[rows[i], :, states[i]]`` for ``a`` (R, 3, N), as its three components (K,)."""
     n = a.shape[2]
     flat = a.reshape(-1)
     base = rows * (3 * n) + states
-    return np.stack([flat.take(base), flat.take(base + n), flat.take(base + 2 * n)])
+    return flat.take(base), flat.take(base + n), flat.take(base + 2 * n)
 
 
 def _collide_static(gm: pin.GeometryModel, gd: pin.GeometryData, pair: int) -> bool:
