@@ -38,7 +38,12 @@ def _instance(category: str, n: int, seed: int, tmp_path):
 
 
 def _start_cell(launch, instance_file, *, real_time_factor=1.5, **task_planner_params):
-    """The four nodes: sim bridge, shim, motion planner, task planner (with its params)."""
+    """The four nodes: sim bridge, shim, motion planner, task planner (with its params).
+
+    A step on the real cell can take tens of seconds to plan on a loaded machine: the task
+    planner waits up to two minutes for it unless a test says otherwise.
+    """
+    task_planner_params.setdefault("service_timeout", 120.0)
     launch(
         "sdar_sim_bridge",
         "sim_bridge_node",
@@ -86,16 +91,9 @@ def _assert_at_goal(inst, arrangement):
         assert angle < ANGLE_TOL, f"object {oid} is {math.degrees(angle):.1f} deg off"
 
 
-REAL_CELL_XFAIL = pytest.mark.xfail(
-    reason="known failure on the real UR5e + 2F-85 cell (issue 13): planning or the closed "
-    "loop does not converge on this instance yet",
-    strict=False,
-)
-
-
 @pytest.mark.parametrize(
     ("category", "n", "seed"),
-    [("S", 4, 1), pytest.param("D", 4, 1, marks=REAL_CELL_XFAIL), ("M", 6, 1)],
+    [("S", 4, 1), ("D", 4, 1), ("M", 6, 1)],
 )
 def test_rearrange_executes_in_simulation(category, n, seed, launch, client_node, tmp_path):
     import json
@@ -156,7 +154,6 @@ def test_swap_held_in_both_hands_executes_in_simulation(launch, client_node, tmp
     assert len(opens) == 2 and opens[0] < opens[1]
 
 
-@REAL_CELL_XFAIL
 def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_node, tmp_path):
     """Bad goals are refused with messages; a planner killed mid-run fails the goal, no hang.
 
@@ -164,7 +161,7 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
     """
     import time
 
-    from harness import action_goal, spin_until
+    from harness import action_goal, set_parameters, spin_until
 
     from sdar_interfaces.srv import PlanMotion
 
@@ -205,6 +202,9 @@ def test_bad_goals_and_a_dead_motion_planner_during_execution(launch, client_nod
     probe = client_node.create_client(PlanMotion, "/sdar/plan_motion")
     assert probe.wait_for_service(timeout_sec=NODE_START_TIMEOUT)
     client_node.destroy_client(probe)
+    # The short timeout made the dead planner quick to detect; a step may take longer.
+    (applied,) = set_parameters(client_node, "/task_planner", {"service_timeout": 120.0})
+    assert applied.successful, applied.reason
     result = run_action(
         client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path), timeout=600.0
     )
@@ -241,7 +241,6 @@ def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
     assert speed.max() < 0.05, speed
 
 
-@REAL_CELL_XFAIL
 def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, client_node, tmp_path):
     """Someone moves an object the robot just placed: the next steps start from the table."""
     import json

@@ -176,7 +176,11 @@ def test_a_driver_that_rejects_or_stops_is_reported(launch, client_node):
     # Fault injection: start stamps far in the past, so the driver rejects every
     # trajectory as ending in the past (what a JTC does with a stale stamp).
     stale = launch(
-        "sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True, start_delay=-100.0
+        "sdar_ur_driver_shim",
+        "ur_driver_shim_node",
+        use_sim_time=True,
+        start_delay=-100.0,
+        joint_state_timeout=20.0,  # a loaded machine may take a while to show the bridge
     )
     res, _ = _execute(client_node, motion)
     assert res.error_code in (

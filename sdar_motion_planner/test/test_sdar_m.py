@@ -179,6 +179,7 @@ def test_swap_across_the_table_is_held_in_both_hands(cell):
         assert pose.close_to(inst.goal[oid], position_tol=1e-9, angle_tol=1e-9)
 
 
+@pytest.mark.timeout(900)  # a whole 12-object plan on the real cell (minutes on a loaded CI)
 def test_pre_shaping_is_checked_for_each_gripper_alone(cell):
     """M12-s1 ends a step with the two grippers side by side; the next step's pre-shape
     widens one while the other still has its old opening — the checker tries that mix,
