@@ -12,8 +12,9 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+# Two workers, a test file's tests on one of them (module fixtures are built once).
 test: setup lint
-	@$(ENV) && python -m pytest
+	@$(ENV) && python -m pytest -n 2 --dist loadfile
 
 demo: setup
 	@$(ENV) && python tools/demo.py
