@@ -10,6 +10,7 @@ close) and lies at the move's ``to`` pose after it. Fingers jump to each event's
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2
+from sdar_task_planner.grasp_constraints import GraspRoom
 
 from .ur_kinematics import DH, forward_kinematics
 
@@ -147,6 +149,12 @@ class PlanPlayback:
         self._build_events()
 
     # -- set-up ---------------------------------------------------------------------------
+
+    @functools.cached_property
+    def grasp_room(self) -> GraspRoom:
+        """The cell's grasp-room model (the dependency graphs drawn over the plan use it)."""
+        return GraspRoom(self.cell)
+
     def tcp_matrix(self, arm: str, q12: npt.ArrayLike) -> Matrix:
         """(4, 4) TCP pose of ``arm`` in ``table`` at joint positions ``q12`` (12,) [rad]."""
         k = self.cell.arms.index(arm)

@@ -408,6 +408,8 @@ def playback_markers(playback: PlanPlayback, state: PlaybackState) -> list[Marke
             held=state.held,
             buffers=playback.buffers_until(index),
             tcp_paths=playback.step_tcp_paths(index),
+            margin=playback.cell.tabletop.clearance,
+            grasp_room=playback.grasp_room,
         )
     )
 

@@ -23,6 +23,8 @@ from .markers import ARM_COLOURS, CYCLE_COLOURS, EDGE_COLOUR, dependency_edges, 
 from .markers import object_colour as _object_colour
 from .plan_playback import PlanPlayback, PlaybackState
 
+# Grasp-room dependency edges (viser draws no dashes: a colour of their own).
+ROOM_EDGE_COLOUR = (0.45, 0.55, 0.75, 1.0)
 # How the page is laid out and paced.
 TIME_STEP = 0.05  # [s] slider resolution
 PLAY_PERIOD = 1.0 / 30.0  # [s, wall] frame period while playing
@@ -139,21 +141,27 @@ class PlanViewer:
                 )
         start = self.playback.state_at(self.playback.steps[index].start)
         graph, cycles = dependency_edges(
-            self.instance.objects, start.planar_poses(), self.instance.goal
+            self.instance.objects,
+            start.planar_poses(),
+            self.instance.goal,
+            margin=self.cell.tabletop.clearance,
+            grasp_room=self.playback.grasp_room,
         )
         colour_of = {
             v: CYCLE_COLOURS[k % len(CYCLE_COLOURS)] for k, c in enumerate(cycles) for v in c
         }
         poses = start.planar_poses()
         starts, ends, colours = [], [], []
-        for i, j in graph.edges():
+        room_edges = set(graph.grasp_edges()) - set(graph.edges())
+        for i, j in [*graph.edges(), *sorted(room_edges)]:
             a, b = poses[i], poses[j]
             hi = self.instance.objects[i].height + 0.01
             hj = self.instance.objects[j].height + 0.01
             starts.append((a.x, a.y, hi))
             ends.append((b.x, b.y, hj))
             same = i in colour_of and colour_of[i] == colour_of.get(j)
-            colours.append(_rgb(colour_of[i] if same else EDGE_COLOUR))
+            plain = ROOM_EDGE_COLOUR if (i, j) in room_edges else EDGE_COLOUR
+            colours.append(_rgb(colour_of[i] if same else plain))
         if starts:
             seg = np.stack([np.array(starts), np.array(ends)], axis=1).astype(np.float32)
             scene.add_line_segments(
@@ -171,8 +179,8 @@ class PlanViewer:
         )
         self._step_text.content = (
             f"**step {info.index}** ({info.kind}, {info.mode}) — {moves}; "
-            f"planned in {info.plan_time_s:.2f} s; {len(graph.edges())} dependency edges, "
-            f"{len(cycles)} cycles"
+            f"planned in {info.plan_time_s:.2f} s; {len(graph.edges())} footprint and "
+            f"{len(room_edges)} grasp-room dependency edges (grey-blue), {len(cycles)} cycles"
         )
 
     # -- GUI -------------------------------------------------------------------------------
