@@ -10,7 +10,7 @@ import time
 import numpy as np
 from sdar_description.tabletop import TabletopLimits, load_limits
 from sdar_task_planner.arrangement import Instance
-from sdar_task_planner.generators import CATEGORIES, GeneratorOptions, generate
+from sdar_task_planner.generators import CATEGORIES, generate
 from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
 from sdar_task_planner.task_only import plan_task_only
 
@@ -67,14 +67,8 @@ def task_bench(limits: TabletopLimits, seeds: int) -> dict:
         lim = _big_limits(limits, n) if n > 40 else limits
         samples = []
         for seed in range(seeds):
-            # Symbolic timing on a larger table: nothing is grasped, so packed is fine.
-            inst = generate(
-                "M" if n <= 40 else "R",
-                n,
-                seed,
-                lim,
-                GeneratorOptions(require_finger_room=n <= 40),
-            )
+            # Symbolic timing (no grasp room) on a larger table for n = 100.
+            inst = generate("M" if n <= 40 else "R", n, seed, lim)
             opts = TaskPlannerOptions(margin=lim.clearance)
             t0 = time.perf_counter()
             plan_next_step(inst.objects, inst.start, inst.goal, ArmState(), ArmState(), opts)
@@ -136,13 +130,14 @@ def _motion_case(args: tuple[str, str, int, int]) -> dict:
     import json as _json
 
     from sdar_description.cell import load_cell
+    from sdar_task_planner.grasp_constraints import GraspRoom
 
     from .tamp import plan_instance
     from .validate import PlanViolation, validate_plan
 
     cell_file, category, n, seed = args
     cell = load_cell(cell_file)
-    instance = generate(category, n, seed, cell.tabletop)
+    instance = generate(category, n, seed, cell.tabletop, room=GraspRoom(cell))
     result = plan_instance(instance, cell, seed=seed)
     valid, violation = False, ""
     if result.success:

@@ -7,6 +7,13 @@ a dependency cycle, a path ending on an empty slot gives a chain, an object
 going to an empty slot nobody targets is independent. Slot spacing keeps every
 other pair of footprints apart, and every instance is checked (feasible start
 and goal, and the claimed structure) before it is returned.
+
+Given the cell's :class:`~.grasp_constraints.GraspRoom`, a draw is also kept only when
+some order of moves can grasp every object at its start and place it at its goal
+(:func:`~.grasp_constraints.check_grasp_room`): an object may be boxed in (every grasp
+blocked by neighbours, so one of them must move first), but never by objects that it
+boxes in too. Without a room the instances are symbolic: footprints and gripper widths
+are checked, finger room is not.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ from sdar_description.tabletop import TabletopLimits
 from .arrangement import Instance, ObjectSpec, Pose2, Shape
 from .dependency_graph import build_dependency_graph, classify, strongly_connected_components
 from .feasibility import InfeasibleError, check_arrangement, check_objects
-from .geometry import footprint_distance
+from .grasp_constraints import GraspRoom, check_grasp_room
 
 CATEGORIES = ("R", "S", "D", "M")
 
@@ -32,27 +39,28 @@ class GeneratorOptions:
     Attributes:
         density: fraction of the grid's slots in use, in (0, 1]; lower spreads objects out
             and leaves more room for buffers.
+        packed: take the slots from one block at the centre of the table (as many as
+            ``density`` asks for) instead of from a grid over the whole table: with
+            ``density`` 1 the objects stand as close as the slot spacing allows,
+            whatever their number.
         cylinder_fraction: probability that an object is a cylinder (shape mix).
         max_side: largest footprint side [m] (shrunk automatically for many objects).
         height_range: object heights [m].
         jitter: largest random offset [m] of a pose from its slot centre.
         margin: clearance [m] kept between footprints that must not conflict.
-        finger_room: space [m] a finger pad needs beside the face it closes on (pad
-            thickness + approach clearance of the cell's 2F-85 class gripper).
-        finger_width: width [m] of a finger pad.
-        require_finger_room: reject draws in which an object is boxed in (off only for
-            symbolic studies that never grasp).
+        allow_boxed_in: keep draws in which an object has no free grasp at its start or
+            goal until a neighbour moves. False (needs a grasp room) redraws them: every
+            object can be picked and placed with all the others on the table.
     """
 
     density: float = 0.7
+    packed: bool = False
     cylinder_fraction: float = 0.3
     max_side: float = 0.05
     height_range: tuple[float, float] = (0.04, 0.07)
     jitter: float = 0.004
     margin: float = 0.004
-    finger_room: float = 0.018
-    finger_width: float = 0.022
-    require_finger_room: bool = True
+    allow_boxed_in: bool = True
 
 
 def _grid(limits: TabletopLimits, spacing: float, inset: float) -> np.ndarray:
@@ -67,11 +75,15 @@ def _grid(limits: TabletopLimits, spacing: float, inset: float) -> np.ndarray:
     return np.array([(x, y) for x in xs for y in ys])
 
 
+def _slots_wanted(slots_needed: int, options: GeneratorOptions) -> int:
+    return math.ceil(slots_needed / max(min(options.density, 1.0), 1e-3))
+
+
 def _layout(
     limits: TabletopLimits, slots_needed: int, options: GeneratorOptions
 ) -> tuple[np.ndarray, float]:
     """Grid slots and the largest object radius [m] that fits between them."""
-    want = math.ceil(slots_needed / max(min(options.density, 1.0), 1e-3))
+    want = _slots_wanted(slots_needed, options)
     r_cap = 0.5 * math.hypot(options.max_side, options.max_side)
     best: tuple[np.ndarray, float] | None = None
     r = r_cap
@@ -92,6 +104,14 @@ def _layout(
         f"cannot fit {slots_needed} slots for objects in the workspace "
         f"{limits.x_range} x {limits.y_range}: use fewer objects"
     )
+
+
+def _packed(slots: np.ndarray, count: int, limits: TabletopLimits) -> np.ndarray:
+    """The ``count`` slots nearest the table's centre (a block), in grid order."""
+    centre = np.array([np.mean(limits.x_range), np.mean(limits.y_range)])
+    d = np.round(np.hypot(*(slots - centre).T), 9)  # rounded: symmetric slots tie exactly
+    keep = np.sort(np.argsort(d, kind="stable")[:count])
+    return slots[keep]
 
 
 def _objects(
@@ -182,46 +202,14 @@ def _assignment(category: str, n: int, rng: np.random.Generator) -> tuple[list[i
     return slots, n + extra
 
 
-def _graspable(
-    oid: int,
-    objects: dict[int, ObjectSpec],
-    poses: dict[int, Pose2],
-    limits: TabletopLimits,
-    options: GeneratorOptions,
-) -> bool:
-    """True when some closing direction leaves both finger pads clear of the neighbours.
-
-    A 2D proxy of the motion planner's grasp check: on a packed table an object whose
-    every side is boxed in by its neighbours cannot be picked (or placed) at all.
-    """
-    spec, pose = objects[oid], poses[oid]
-    if spec.shape is Shape.CYLINDER:
-        yaws = [pose.theta + k * math.pi / 8 for k in range(8)]
-        widths = [spec.size[0]] * 8
-    else:
-        yaws = [pose.theta, pose.theta + math.pi / 2]
-        widths = [spec.size[0], spec.size[1]]
-    pad = ObjectSpec(-1, Shape.BOX, (options.finger_room, options.finger_width, spec.size[2]))
-    near = [
-        j
-        for j in poses
-        if j != oid
-        and math.hypot(poses[j].x - pose.x, poses[j].y - pose.y)
-        < spec.radius_xy + objects[j].radius_xy + 2 * options.finger_room + options.finger_width
+def _boxed_in(
+    room: GraspRoom, objects: dict[int, ObjectSpec], poses: dict[int, Pose2]
+) -> list[int]:
+    """The objects every grasp of which a neighbour blocks in ``poses``."""
+    near = room.near(objects, poses, poses)
+    return [
+        i for i in sorted(poses) if all(room.blockers(objects, i, poses[i], poses, near=near[i]))
     ]
-    for yaw, width in zip(yaws, widths, strict=True):
-        if width > limits.max_grasp_width:
-            continue
-        c, s = math.cos(yaw), math.sin(yaw)
-        offset = 0.5 * width + 0.5 * options.finger_room
-        pads = [Pose2(pose.x + k * offset * c, pose.y + k * offset * s, yaw) for k in (-1, 1)]
-        if all(
-            footprint_distance(pad, p, objects[j], poses[j]) > options.margin
-            for p in pads
-            for j in near
-        ):
-            return True
-    return False
 
 
 def _has_structure(category: str, n: int, instance: Instance, margin: float) -> bool:
@@ -246,12 +234,27 @@ def generate(
     seed: int,
     limits: TabletopLimits,
     options: GeneratorOptions | None = None,
+    *,
+    room: GraspRoom | None = None,
 ) -> Instance:
     """A feasible instance of ``category`` with ``n`` objects, reproducible from ``seed``.
 
+    Args:
+        category: ``R``, ``S``, ``D`` or ``M`` (§V).
+        n: number of objects.
+        seed: the draw; the same (category, n, seed, options, room) gives the same
+            instance.
+        limits: the table and the gripper's width range.
+        options: generator parameters (default :class:`GeneratorOptions`).
+        room: the cell's grasp room (``GraspRoom(load_cell(...))``). Given, a draw that
+            no order of moves can solve with the cell's gripper is redrawn; boxed-in
+            objects stay unless ``options.allow_boxed_in`` is False. None: symbolic
+            instances (the same draws, finger room unchecked).
+
     Raises:
-        ValueError: unknown category, too few objects for the category, or the
-            objects do not fit in the workspace.
+        ValueError: unknown category, too few objects for the category, the objects
+            do not fit in the workspace, ``allow_boxed_in`` off without a room, or no
+            draw in 100 passes the checks.
     """
     options = options or GeneratorOptions()
     category = category.upper()
@@ -262,10 +265,14 @@ def generate(
         raise ValueError(f"category {category} needs at least {minimum} objects, got {n}")
     if not 0.0 < options.density <= 1.0:
         raise ValueError(f"density must be in (0, 1], got {options.density}")
+    if not options.allow_boxed_in and room is None:
+        raise ValueError("allow_boxed_in=False needs the cell's grasp room: pass room=")
     rng = np.random.default_rng(seed)
     for _ in range(100):
         target, slots_needed = _assignment(category, n, rng)
         slots, r_max = _layout(limits, slots_needed, options)
+        if options.packed:
+            slots = _packed(slots, _slots_wanted(slots_needed, options), limits)
         chosen = rng.permutation(len(slots))[:slots_needed]
         objects = _objects(n, r_max, limits, options, rng)
         start = {i: _pose(slots[chosen[i]], options, rng) for i in range(n)}
@@ -277,14 +284,18 @@ def generate(
             check_arrangement(objects, goal, limits, name="goal")
         except InfeasibleError:
             continue
-        if options.require_finger_room and not all(
-            _graspable(i, objects, poses, limits, options)
-            for poses in (start, goal)
-            for i in objects
-        ):
-            continue  # a boxed-in object could not be picked or placed by any gripper
-        if _has_structure(category, n, instance, options.margin):
-            return instance
+        if not _has_structure(category, n, instance, options.margin):
+            continue
+        if room is not None:  # last: the gripper geometry is the costly check
+            try:
+                check_grasp_room(room, objects, start, goal)
+            except InfeasibleError:
+                continue  # objects that box each other in: no order picks or places them
+            if not options.allow_boxed_in and (
+                _boxed_in(room, objects, start) or _boxed_in(room, objects, goal)
+            ):
+                continue
+        return instance
     raise ValueError(
         f"could not generate a {category} instance with {n} objects "
         f"(seed {seed}) in 100 attempts: lower the density or the object count"

@@ -1,11 +1,29 @@
+from pathlib import Path
+
 import pytest
+from sdar_description.cell import load_cell
 from sdar_task_planner.dependency_graph import (
     build_dependency_graph,
     classify,
     strongly_connected_components,
 )
-from sdar_task_planner.feasibility import check_arrangement
-from sdar_task_planner.generators import generate
+from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+from sdar_task_planner.generators import GeneratorOptions, generate
+from sdar_task_planner.grasp_constraints import GraspRoom, check_grasp_room
+
+CELL = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
+# The densest table the generator builds (the `dense` benchmark suite's setting).
+DENSE = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
+
+
+@pytest.fixture(scope="module")
+def room():
+    return GraspRoom(load_cell(CELL))
+
+
+def _boxed_in(room, objects, poses):
+    """Objects every grasp of which a neighbour blocks (they need a neighbour moved first)."""
+    return [i for i in poses if all(room.blockers(objects, i, poses[i], poses))]
 
 
 @pytest.mark.parametrize("category", "RSDM")
@@ -44,31 +62,53 @@ def test_bad_generator_input(limits, category, n, message):
         generate(category, n, 0, limits)
 
 
-@pytest.mark.parametrize("category", list("RSDM"))
-def test_dense_instances_leave_room_for_the_fingers(limits, category):
-    from sdar_task_planner.generators import GeneratorOptions, _graspable
-
-    options = GeneratorOptions()
-    inst = generate(category, 40, 3, limits)
-    for poses in (inst.start, inst.goal):
-        for oid in inst.objects:
-            assert _graspable(oid, dict(inst.objects), dict(poses), limits, options), oid
+def test_boxed_in_without_room_is_refused(limits):
+    with pytest.raises(ValueError, match="grasp room"):
+        generate("R", 6, 0, limits, GeneratorOptions(allow_boxed_in=False))
 
 
-def test_a_boxed_in_object_is_not_graspable(limits):
-    from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
-    from sdar_task_planner.generators import GeneratorOptions, _graspable
+@pytest.mark.parametrize("category", "RSDM")
+@pytest.mark.parametrize("options", [GeneratorOptions(), DENSE], ids=["spread", "dense"])
+def test_generated_instances_pass_the_grasp_room_check(limits, room, category, options):
+    inst = generate(category, 12, 1, limits, options, room=room)
+    assert all(room.grasps(spec) for spec in inst.objects.values())
+    check_grasp_room(room, inst.objects, inst.start, inst.goal)
 
-    box = (0.03, 0.03, 0.05)
-    objects = {i: ObjectSpec(i, Shape.BOX, box) for i in range(5)}
-    gap = 0.03 + 0.01  # neighbours 10 mm away on all four sides: no room for a pad
-    poses = {
-        0: Pose2(0.0, 0.0, 0.0),
-        1: Pose2(gap, 0.0, 0.0),
-        2: Pose2(-gap, 0.0, 0.0),
-        3: Pose2(0.0, gap, 0.0),
-        4: Pose2(0.0, -gap, 0.0),
-    }
-    assert not _graspable(0, objects, poses, limits, GeneratorOptions())
-    del poses[3], poses[4]  # free along y: close the fingers along y
-    assert _graspable(0, {i: objects[i] for i in poses}, poses, limits, GeneratorOptions())
+
+def test_boxed_in_objects_occur_on_dense_tables(limits, room):
+    boxed = 0
+    for category in "RM":
+        inst = generate(category, 12, 0, limits, DENSE, room=room)
+        objects = dict(inst.objects)
+        boxed += len(_boxed_in(room, objects, inst.start)) + len(
+            _boxed_in(room, objects, inst.goal)
+        )
+    assert boxed > 0
+
+
+def test_packed_tables_are_denser(limits):
+    def spread(inst):
+        xs = [p.x for p in inst.start.values()] + [p.x for p in inst.goal.values()]
+        ys = [p.y for p in inst.start.values()] + [p.y for p in inst.goal.values()]
+        return (max(xs) - min(xs)) * (max(ys) - min(ys))
+
+    assert spread(generate("R", 8, 0, limits, DENSE)) < 0.5 * spread(generate("R", 8, 0, limits))
+
+
+def test_a_draw_no_order_can_solve_is_redrawn(limits, room):
+    # Boxes only, no jitter: seed 2's first draw boxes objects in at their goals.
+    options = GeneratorOptions(density=1.0, packed=True, jitter=0.0, cylinder_fraction=0.0)
+    symbolic = generate("R", 6, 2, limits, options)
+    with pytest.raises(InfeasibleError, match="boxed in"):
+        check_grasp_room(room, symbolic.objects, symbolic.start, symbolic.goal)
+    inst = generate("R", 6, 2, limits, options, room=room)
+    assert inst != symbolic
+    check_grasp_room(room, inst.objects, inst.start, inst.goal)
+
+
+def test_no_boxed_in_redraws_every_boxed_in_table(limits, room):
+    options = GeneratorOptions(density=1.0, packed=True, allow_boxed_in=False)
+    inst = generate("R", 6, 0, limits, options, room=room)
+    objects = dict(inst.objects)
+    assert not _boxed_in(room, objects, inst.start) and not _boxed_in(room, objects, inst.goal)
+
