@@ -23,6 +23,7 @@ from sdar_task_planner.sdar_t import TaskPlannerOptions
 from sdar_task_planner.task_only import plan_task_only
 
 from . import figures, recording, viewer
+from .evaluation import SUITES
 
 
 class CliError(Exception):
@@ -30,11 +31,21 @@ class CliError(Exception):
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    """``sdar generate``: write a generated instance."""
-    limits = load_limits(args.cell)
+    """``sdar generate``: write a generated instance the cell's gripper can solve."""
+    from sdar_description.cell import load_cell
+    from sdar_task_planner.grasp_constraints import GraspRoom
+
+    cell = load_cell(args.cell)
     _check_out(args.out)
-    options = GeneratorOptions(density=args.density, cylinder_fraction=args.cylinders)
-    instance = generate(args.category, args.objects, args.seed, limits, options)
+    options = GeneratorOptions(
+        density=args.density,
+        packed=args.packed,
+        cylinder_fraction=args.cylinders,
+        allow_boxed_in=not args.no_boxed_in,
+    )
+    instance = generate(
+        args.category, args.objects, args.seed, cell.tabletop, options, room=GraspRoom(cell)
+    )
     save_instance(instance, args.out)
     print(f"wrote {args.out}: {instance.name}, {len(instance.objects)} objects")
     return 0
@@ -183,7 +194,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--density", type=float, default=0.7, help="fraction of grid slots in use, (0, 1]"
     )
     gen.add_argument(
+        "--packed",
+        action="store_true",
+        help="slots in one block at the table's centre (with --density 1: as tight as they go)",
+    )
+    gen.add_argument(
         "--cylinders", type=float, default=0.3, help="fraction of cylinders (shape mix)"
+    )
+    gen.add_argument(
+        "--no-boxed-in",
+        action="store_true",
+        help="redraw tables on which an object needs a neighbour moved before it can be grasped",
     )
     gen.add_argument("--out", required=True, type=Path)
     gen.set_defaults(func=cmd_generate)
@@ -229,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--suite",
-        choices=("quick", "paper", "scale"),
+        choices=SUITES,
         help="the paper's study: SDAR, SDAR-T + plain MP, baseline TP + plain MP, "
         "baseline TP + SDAR-M; writes results.json, report.md and plots to --out",
     )

@@ -40,9 +40,12 @@ import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sdar_task_planner.generators import GeneratorOptions
 
 METHODS: dict[str, dict[str, Any]] = {
     "sdar": {"task": "sdar_t", "fallbacks": True, "label": "SDAR"},
@@ -55,27 +58,52 @@ REPLAYED = ("sdar",)
 # Default time one (case, method) may take, planning, checking and replay together [s].
 CASE_TIMEOUT = 900.0
 STREAM_FORMAT = "sdar-bench-stream/1"
+SUITES = ("quick", "paper", "scale", "dense")
 
 
 @dataclass(frozen=True)
 class Case:
-    """One instance of a suite: category, object count, seed."""
+    """One instance of a suite: category, object count, seed and layout.
+
+    ``dense``: the objects packed in one block at the slot spacing (generator options
+    :func:`generator_options`) instead of spread over the table.
+    """
 
     category: str
     n: int
     seed: int
+    dense: bool = False
 
     @property
     def name(self) -> str:
-        """``R10-s0`` style name."""
-        return f"{self.category}{self.n}-s{self.seed}"
+        """``R10-s0`` style name (``R10-s0-dense`` for a packed table)."""
+        return f"{self.category}{self.n}-s{self.seed}" + ("-dense" if self.dense else "")
+
+
+def generator_options(case: Case) -> GeneratorOptions:
+    """The generator options of a case.
+
+    A dense case is the densest table the generator builds: every slot of the block
+    nearest the table's centre in use (density 1, packed) and no jitter, so neighbouring
+    slots stand the largest footprint's diagonal + 6 mm apart (77 mm for the 50 mm
+    boxes). Many objects are boxed in; the draws no order can solve are redrawn (about
+    two in five at 12–20 objects), so every case is feasible.
+    """
+    from sdar_task_planner.generators import GeneratorOptions
+
+    return (
+        GeneratorOptions(density=1.0, packed=True, jitter=0.0) if case.dense else GeneratorOptions()
+    )
 
 
 def suite_cases(name: str) -> list[Case]:
     """The instances of a suite.
 
     ``quick`` (about a minute on two cores), ``paper`` (the paper's four categories: R, S
-    and D at several sizes, M with 12 objects), ``scale`` (mixed and random up to 40).
+    and D at several sizes, M with 12 objects), ``scale`` (mixed and random up to 40),
+    ``dense`` (random and mixed tables of 8–20 objects packed as tight as the generator
+    places them, boxed-in objects included). Every instance is generated with the
+    cell's grasp room: boxed-in objects occur, instances no order can solve do not.
     """
     if name == "quick":
         return [Case(c, n, 0) for c in "RSDM" for n in (6, 8, 12)]
@@ -87,7 +115,9 @@ def suite_cases(name: str) -> list[Case]:
         return cases
     if name == "scale":
         return [Case(c, n, 0) for c in "MR" for n in (20, 30, 40)]
-    raise ValueError(f"unknown suite {name!r}: expected quick, paper or scale")
+    if name == "dense":
+        return [Case(c, n, 0, dense=True) for c in "RM" for n in (8, 12, 16, 20)]
+    raise ValueError(f"unknown suite {name!r}: expected one of {', '.join(SUITES)}")
 
 
 def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[str, Any]:
@@ -99,6 +129,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     from sdar_description.cell import load_cell
     from sdar_task_planner.baseline import baseline_next_step
     from sdar_task_planner.generators import generate
+    from sdar_task_planner.grasp_constraints import GraspRoom
 
     from .sdar_m import MotionOptions
     from .tamp import plan_instance
@@ -108,7 +139,14 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     replay = bool(args[3]) if len(args) > 3 else True
     spec = METHODS[method]
     cell = load_cell(cell_file)
-    instance = generate(case.category, case.n, case.seed, cell.tabletop)
+    instance = generate(
+        case.category,
+        case.n,
+        case.seed,
+        cell.tabletop,
+        generator_options(case),
+        room=GraspRoom(cell),
+    )
     t0 = time.perf_counter()
     result = plan_instance(
         instance,

@@ -112,3 +112,14 @@ def test_no_boxed_in_redraws_every_boxed_in_table(limits, room):
     objects = dict(inst.objects)
     assert not _boxed_in(room, objects, inst.start) and not _boxed_in(room, objects, inst.goal)
 
+
+def test_the_dense_suite_lists_its_cases():
+    evaluation = pytest.importorskip("sdar_motion_planner.evaluation")
+    cli = pytest.importorskip("sdar_motion_planner.cli")
+    cases = evaluation.suite_cases("dense")
+    assert {c.category for c in cases} == {"R", "M"}
+    assert min(c.n for c in cases) == 8 and max(c.n for c in cases) == 20
+    assert all(c.dense and c.name.endswith("-dense") for c in cases)
+    assert len({c.name for c in cases}) == len(cases)
+    assert evaluation.generator_options(cases[0]) == DENSE
+    assert cli.build_parser().parse_args(["bench", "--suite", "dense"]).suite == "dense"
