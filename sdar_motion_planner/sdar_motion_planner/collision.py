@@ -7,11 +7,34 @@ placement, attaching it to a gripper changes its parent joint and which pairs ar
 active — no rebuild per query. The only contact allowed is between a gripper and the
 object it holds.
 
-The check's cost grows with the number of geometries (Pinocchio's broad-phase update
-and per-pair bookkeeping, not Coal's narrow phase); a coarse layer of one capsule per
-link in front of the fine primitives was tried and removed: on the micro-benchmark's
-states and on planned trajectories it hit 48 % and 85 % of the time and made the
-check slower, not faster.
+Single states (:meth:`CollisionScene.in_collision`) go through Pinocchio's broad phase
+and Coal. Its cost is bookkeeping, not narrow phase: on the 51-geometry, ~1100-pair
+model the broad-phase update alone walks every pair each call (~20 µs of ~40 µs).
+
+Batches (:meth:`CollisionScene.in_collision_batch`, 128 states or more) go through an
+exact numpy prefilter first (:class:`_Prefilter`): vectorised FK; every geometry bounded
+by a capsule and containing one; the table as a slab (exact AABB test on its faces), the
+objects behind their common AABB, pairs far apart in the chain behind cluster spheres,
+near ones one by one; then a segment–segment distance decides a pair free (bounding
+capsules apart by more than its margin) or colliding (inscribed ones, or two capsules,
+closer). Bounds within 10 µm of the margin decide nothing. What is left (a few per cent
+of the states on the micro-benchmark) goes pair by pair to Coal, so the verdicts are
+those of :meth:`CollisionScene.in_collision_exhaustive`. States go in chunks of 512 so
+that the temporaries stay in the cache (one pass of 5000 was 1.5–2× slower).
+
+Tried and not kept: a coarse layer of one capsule per link in front of the fine
+primitives (it hit 48 % and 85 % of the time on the micro-benchmark and on planned
+trajectories, and made the check slower); per-body spheres for pairs of one arm a few
+joints apart (wrist 1 and the gripper always overlap: ~110 candidates a state, against
+~10 tested one by one); gathers with mixed fancy indexing (``a[rows, :, states]``,
+several times slower than ``take`` on a flat view); einsum and broadcast-and-sum for the
+3×3 products (the FK alone cost ~16 µs a state under load; per-joint BLAS products and
+the signed-permutation placements of this URDF bring it to a few µs); the prefilter for
+single states or small batches (a pass costs ~1.5 ms in numpy calls whatever its size).
+Not tried yet:
+proving pairs that can never collide (wrist 1 against the gripper stays ≥ 13 mm apart
+over sampled joint ranges) and dropping them; a top-level arm-against-arm test (only 6 %
+of the micro-benchmark's states bring two clusters of different arms near).
 """
 
 from __future__ import annotations
@@ -184,10 +207,17 @@ class _Layer:
             self.joint_depth[j] = self.joint_depth[parent] + 1
             self.joint_root[j] = j if parent == 0 else self.joint_root[parent]
         self._shapes: _ShapeTable | None = None
+        self._kinematics: _KinematicsTable | None = None
         # The prefilter's kinematics turns every joint about its z axis (the URDF's).
         self.prefilter_ok = all(
             model.joints[j].shortname() == "JointModelRZ" for j in range(1, model.njoints)
         )
+
+    def kinematics_table(self) -> _KinematicsTable:
+        """The prefilter's facts about the model's joints (built once)."""
+        if self._kinematics is None:
+            self._kinematics = _KinematicsTable.of(self.scene.model)
+        return self._kinematics
 
     def shape_table(self) -> _ShapeTable:
         """The prefilter's facts about each geometry's shape (built once)."""
@@ -428,9 +458,7 @@ class CollisionScene:
         qs = np.asarray(qs, dtype=float).reshape(-1, 12)
         full = np.repeat(self.q_full[None, :], len(qs), axis=0)
         full[:, self._arm_q_index] = qs
-        if not self._fine.prefilter_ok or (
-            self._prefilter is None and len(qs) < _PREFILTER_MIN_BATCH
-        ):
+        if not self._fine.prefilter_ok or len(qs) < _PREFILTER_MIN_BATCH:
             return np.array([self._collides(q) for q in full], dtype=bool)
         if self._prefilter is None:
             self._prefilter = _Prefilter(self._fine)
@@ -504,9 +532,9 @@ class CollisionScene:
 # A bound within this distance [m] of a pair's margin decides nothing: the pair goes to
 # Coal (whose GJK tolerance is 1e-6 m), so the prefilter can only agree with it.
 _PREFILTER_BAND = 1e-5
-# Fewer states than this are checked one by one when the prefilter would first have to be
-# built for the scene's state (it costs as much as ~100 single checks).
-_PREFILTER_MIN_BATCH = 64
+# Fewer states than this are checked one by one: a prefilter pass has a fixed cost of ~1.5
+# ms in numpy calls (and building it for a new scene state ~2 ms), ~50 single checks.
+_PREFILTER_MIN_BATCH = 128
 # States per prefilter pass: its temporaries stay in the cache.
 _PREFILTER_CHUNK = 512
 # Two geometries of one arm at most this many joints apart are always near one another
@@ -538,6 +566,42 @@ def _segment_distance(
     dy = ry + s * u0[1] - t * u1[1]
     dz = rz + s * u0[2] - t * u1[2]
     return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@dataclass(frozen=True, slots=True)
+class _KinematicsTable:
+    """The model's joints for the prefilter's FK: all revolute about their z axis.
+
+    ``joint_cols[j][k]``: (parent column, sign) when column k of joint j's placement
+    rotation is a signed column of the identity (always, on this URDF), else None.
+    """
+
+    nj: int
+    parents: npt.NDArray[np.intp]
+    q_index: npt.NDArray[np.intp]
+    joint_rot: npt.NDArray[np.float64]  # (nj, 3, 3)
+    joint_pos: npt.NDArray[np.float64]  # (nj, 3) [m]
+    joint_cols: list[list[tuple[int, float] | None]]
+
+    @classmethod
+    def of(cls, model: pin.Model) -> _KinematicsTable:
+        joint_rot = np.array([m.rotation for m in model.jointPlacements])
+        joint_cols = []
+        for jr in joint_rot:
+            cols: list[tuple[int, float] | None] = []
+            for col in range(3):
+                nz = np.flatnonzero(np.abs(jr[:, col]) > 1e-15)
+                unit = len(nz) == 1 and abs(abs(jr[nz[0], col]) - 1.0) < 1e-15
+                cols.append((int(nz[0]), float(np.sign(jr[nz[0], col]))) if unit else None)
+            joint_cols.append(cols)
+        return cls(
+            nj=model.njoints,
+            parents=np.array(model.parents),
+            q_index=np.array([model.joints[j].idx_q for j in range(model.njoints)]),
+            joint_rot=joint_rot,
+            joint_pos=np.array([m.translation for m in model.jointPlacements]),
+            joint_cols=joint_cols,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -627,14 +691,15 @@ class _Prefilter:
     """
 
     def __init__(self, layer: _Layer) -> None:
-        scene = layer.scene
-        model, gm = scene.model, layer.geom_model
+        gm = layer.geom_model
         shapes = layer.shape_table()
-        self.nj = model.njoints
-        self.parents = np.array(model.parents)
-        self.joint_rot = np.array([m.rotation for m in model.jointPlacements])
-        self.joint_pos = np.array([m.translation for m in model.jointPlacements])
-        self.q_index = np.array([model.joints[j].idx_q for j in range(self.nj)])
+        kin = layer.kinematics_table()
+        self.nj, self.parents, self.q_index = kin.nj, kin.parents, kin.q_index
+        self.joint_rot, self.joint_pos, self.joint_cols = (
+            kin.joint_rot,
+            kin.joint_pos,
+            kin.joint_cols,
+        )
         n_geoms = len(gm.geometryObjects)
         self.n_geoms = n_geoms
         objects = gm.geometryObjects
@@ -679,7 +744,14 @@ class _Prefilter:
         a, b = np.where(swap, second, first), np.where(swap, first, second)
         margin = layer.pair_margin[active]
         fixed = joint[a] == 0
-        self.static_hit = any(_collide_static(gm, layer.geom_data, int(k)) for k in active[fixed])
+        # Pairs of static geometries hold for every state: Coal where their AABBs meet.
+        reach = margin[fixed][:, None] + _PREFILTER_BAND
+        meet = ((lo[a[fixed]] - reach < hi[b[fixed]]) & (lo[b[fixed]] - reach < hi[a[fixed]])).all(
+            1
+        )
+        self.static_hit = any(
+            _collide_static(gm, layer.geom_data, int(k)) for k in active[fixed][meet]
+        )
         keep = ~fixed
         self.pair_id, self.a, self.b = active[keep], a[keep], b[keep]
         margin = margin[keep]
@@ -689,45 +761,30 @@ class _Prefilter:
         # Per joint block: the rows that map the joint frame [R | p] to its geometries'
         # centres, axes and (boxes) axes; the rows of extents.
         self.per_joint = []
-        for j in range(1, self.nj):
-            geoms = np.flatnonzero(joint == j)
-            if not len(geoms):
+        rows_c = np.hstack([pos, np.ones((n_geoms, 1))])
+        rows_u = np.hstack([axis, np.zeros((n_geoms, 1))])
+        rows_box = np.zeros((n_geoms, 3, 4))
+        rows_box[:, :, :3] = rot.transpose(0, 2, 1)  # a box's three axes
+        bounds = np.flatnonzero(np.diff(joint)) + 1
+        for start, stop in zip(np.r_[0, bounds], np.r_[bounds, n_geoms], strict=True):
+            j = int(joint[start])
+            if j == 0:
                 continue
-            start, stop = int(geoms[0]), int(geoms[-1]) + 1
-            boxes = geoms[is_box[geoms]]
-            ones, zeros = np.ones((len(geoms), 1)), np.zeros((len(geoms), 1))
-            box_rows = None
-            if len(boxes):
-                box_rows = np.hstack(
-                    [np.concatenate([rot[g].T for g in boxes]), np.zeros((3 * len(boxes), 1))]
-                )
+            box_start = start + int(np.argmax(is_box[start:stop])) if is_box[stop - 1] else stop
             self.per_joint.append(
                 (
                     j,
-                    start,
-                    stop,
-                    np.hstack([pos[geoms], ones]),
-                    np.hstack([axis[geoms], zeros]),
-                    box_rows,
-                    stop - len(boxes),
-                    extent[boxes],
+                    int(start),
+                    int(stop),
+                    rows_c[start:stop],
+                    rows_u[start:stop],
+                    rows_box[box_start:stop].reshape(-1, 4) if box_start < stop else None,
+                    box_start,
+                    extent[box_start:stop],
                 )
             )
         self.static_centre = pos[:n_static][:, :, None]
         self.static_axis = axis[:n_static][:, :, None]
-        # The joint placements' rotations are signed permutations on this URDF: each
-        # column then is one column of the parent's, signed (no products).
-        self.joint_cols = []
-        for j in range(self.nj):
-            jr = self.joint_rot[j]
-            cols = []
-            for col in range(3):
-                nz = np.flatnonzero(np.abs(jr[:, col]) > 1e-15)
-                if len(nz) == 1 and abs(abs(jr[nz[0], col]) - 1.0) < 1e-15:
-                    cols.append((int(nz[0]), float(np.sign(jr[nz[0], col]))))
-                else:
-                    cols.append(None)
-            self.joint_cols.append(cols)
         # Slab pairs, per slab: moving rows (None: all of them), pair slots, centre, half.
         self.slabs = []
         for box in np.flatnonzero(slab):
@@ -740,7 +797,8 @@ class _Prefilter:
             self.slabs.append((rows, slots, 0.5 * (lo[box] + hi[box]), 0.5 * (hi[box] - lo[box])))
         # Zone pairs: a table (moving geometry, object) -> pair slot.
         zone_pairs = np.flatnonzero(zone[b])
-        self.zone_geoms = np.flatnonzero(zone)
+        # Objects off the scene (no active pair) keep stale placements: not in the zone.
+        self.zone_geoms = np.unique(b[zone_pairs])
         z_index = np.full(n_geoms, -1)
         z_index[self.zone_geoms] = np.arange(len(self.zone_geoms))
         self.zone_slot = np.full((len(self.moving), len(self.zone_geoms)), -1)
@@ -771,16 +829,17 @@ class _Prefilter:
         _, cluster = np.unique(np.where(in_cluster, key, -1), return_inverse=True)
         cluster = cluster - (0 if in_cluster.all() else 1)  # -1: slab and zone geometries
         n_cl = int(cluster.max()) + 1 if in_cluster.any() else 0
-        self.cl_joint = np.zeros(n_cl, int)
-        self.cl_centre = np.zeros((n_cl, 3))
-        cl_radius = np.zeros(n_cl)
-        for i in range(n_cl):
-            members = np.flatnonzero(cluster == i)
-            c, r = pos[members], self.sphere[members]
-            centre = 0.5 * ((c - r[:, None]).min(0) + (c + r[:, None]).max(0))
-            self.cl_joint[i] = joint[members[0]]
-            self.cl_centre[i] = centre
-            cl_radius[i] = (np.sqrt(((c - centre) ** 2).sum(1)) + r).max()
+        members = np.argsort(np.where(cluster < 0, n_geoms, cluster), kind="stable")[
+            : int(in_cluster.sum())
+        ]
+        first_member = np.flatnonzero(np.r_[True, np.diff(cluster[members]) != 0])
+        c, r = pos[members], self.sphere[members]
+        lo_c = np.minimum.reduceat(c - r[:, None], first_member) if n_cl else np.zeros((0, 3))
+        hi_c = np.maximum.reduceat(c + r[:, None], first_member) if n_cl else np.zeros((0, 3))
+        self.cl_joint = joint[members[first_member]]
+        self.cl_centre = 0.5 * (lo_c + hi_c)
+        spread = np.sqrt(((c - self.cl_centre[cluster[members]]) ** 2).sum(1)) + r
+        cl_radius = np.maximum.reduceat(spread, first_member) if n_cl else np.zeros(0)
         ca, cb = cluster[a[far]], cluster[b[far]]
         ca, cb = np.minimum(ca, cb), np.maximum(ca, cb)
         order = np.argsort(ca * max(n_cl, 1) + cb, kind="stable")
