@@ -709,7 +709,6 @@ class _Prefilter:
         order = np.lexsort((shapes.is_box, joint))
         inverse = np.empty_like(order)
         inverse[order] = np.arange(n_geoms)
-        self.gid = order  # internal index -> geometry id
         joint = joint[order]
         placements = [objects[int(g)].placement for g in order]
         pos = np.array([m.translation for m in placements])
@@ -719,7 +718,6 @@ class _Prefilter:
         half_in, radius_in = shapes.half_in[order], shapes.radius_in[order]
         extent, is_box = shapes.extent[order], shapes.is_box[order]
         is_object, is_linkage = shapes.is_object[order], shapes.is_linkage[order]
-        self.joint, self.pos, self.rot, self.axis = joint, pos, rot, axis
         self.half, self.radius, self.half_in, self.radius_in = half, radius, half_in, radius_in
         self.sphere = half + radius
         self.exact = (half_in == half) & (radius_in == radius)  # capsules
