@@ -1,0 +1,76 @@
+"""Where SDAR-M puts an object down when it cannot go to its goal yet (buffers)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from sdar_task_planner.arrangement import ObjectSpec, Pose2
+from sdar_task_planner.geometry import footprints_conflict
+
+from .grasps import fingers_clear
+from .scene_state import PlannerState
+
+
+class BufferChoice(PlannerState):
+    """Buffer placement: near what, and which sampled buffers keep the goal graspable."""
+
+    def _buffer_near(
+        self, oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+    ) -> tuple[float, float]:
+        """Where a buffer is sought: by the goal, or half-way for a hand-over.
+
+        A buffered object whose goal is already free is being handed over (see
+        :meth:`_single_arm_candidates`).
+        """
+        g, c = goal[oid], current[oid]
+        free = not any(
+            footprints_conflict(
+                self.objects[oid], g, self.objects[j], p, margin=self.cell.tabletop.clearance
+            )
+            for j, p in current.items()
+            if j != oid
+        )
+        return (0.5 * (g.x + c.x), 0.5 * (g.y + c.y)) if free else (g.x, g.y)
+
+    def _regraspable(
+        self,
+        oid: int,
+        targets: list[Pose2],
+        remaining: Mapping[int, Pose2],
+        extra: tuple[tuple[ObjectSpec, Pose2], ...],
+        goal: Mapping[int, Pose2],
+    ) -> list[Pose2]:
+        """Buffers first from which the object can be picked with a grasp its goal leaves free.
+
+        A grasp keeps its place on the object from pick to place, so an object whose
+        free grasps at a buffer are all blocked at its goal (by the objects at their
+        goals) could only go from buffer to buffer. Buffers where some grasp that is
+        free at the goal is also free are kept; when there is none, all are.
+        """
+        spec = self.objects[oid]
+        at_goals = {j: p for j, p in goal.items() if j != oid}
+        for_goal = [
+            g
+            for g in self._grasps[oid]
+            if fingers_clear(
+                self.cell, g, spec, goal[oid], objects=self.objects, neighbours=at_goals
+            )
+        ]
+        if not for_goal:
+            return targets
+        objects = dict(self.objects)
+        neighbours = dict(remaining)
+        for k, (other, pose) in enumerate(extra):
+            objects[-2 - k] = other
+            neighbours[-2 - k] = pose
+        neighbours.pop(oid, None)
+
+        def regraspable(pose: Pose2) -> bool:
+            return any(
+                fingers_clear(self.cell, g, spec, pose, objects=objects, neighbours=neighbours)
+                for g in for_goal
+            )
+
+        count = self.options.buffer_candidates
+        good = [t for t in targets if regraspable(t)]
+        return good[:count] if good else targets[:count]
