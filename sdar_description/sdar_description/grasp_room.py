@@ -37,6 +37,11 @@ from .cell import Cell, rpy_matrix, transform
 from .gripper import link_poses, opening_at, pinch_point
 
 CYLINDER_DIRECTIONS = 8
+# [m] The clearance a grasp needs to count as free: the motion planner's collision margin
+# (sdar_motion_planner's MotionOptions.collision_margin), so that a grasp the task planner
+# and the generators call free is one SDAR-M can plan (they livelocked on the 0–3 mm
+# between the two otherwise).
+GRASP_CLEARANCE = 0.003
 """Closing directions of a cylinder (every 45°)."""
 
 _TIP_LINKS = ("robotiq_85_left_finger_tip_link", "robotiq_85_right_finger_tip_link")
@@ -302,6 +307,7 @@ def gripper_hits(
     other_size: Sequence[float],
     other_pose: Sequence[float],
     wrist: bool = True,
+    clearance: float = 0.0,
 ) -> bool:
     """Whether the 2F-85, open for a top-down grasp of one object, touches another.
 
@@ -312,6 +318,7 @@ def gripper_hits(
         other_shape, other_size, other_pose: the neighbour (``"box"``/``"cylinder"``),
             a full-height solid standing on the table.
         wrist: include ``wrist_3_link``.
+        clearance: [m] closer than this counts as touching.
     """
     tool0 = tool0_at_grasp(cell, pose, float(size[2]), direction)
     grip = gripper_shape(cell, pregrasp_opening(cell, direction.width), wrist=wrist)
@@ -325,9 +332,9 @@ def gripper_hits(
     rx = tool0[0, 0] * dx + tool0[1, 0] * dy
     ry = tool0[0, 1] * dx + tool0[1, 1] * dy
     z0 = tool0[2, 3]
-    if math.hypot(rx, ry) > grip.reach_xy + other_r or z0 - grip.depth > h:
+    if math.hypot(rx, ry) > grip.reach_xy + other_r + clearance or z0 - grip.depth > h + clearance:
         return False
-    c, r = grip.centres, grip.radii
+    c, r = grip.centres, grip.radii + clearance
     near = (np.hypot(c[:, 0] - rx, c[:, 1] - ry) <= r + other_r) & (c[:, 2] + r >= z0 - h)
     if not near.any():
         return False
@@ -343,6 +350,7 @@ def gripper_hits(
     rel[:3, 3] = [rx, ry, z0 - 0.5 * h]
     solid_tf = _coal_tf(rel)
     req, res = coal.CollisionRequest(), coal.CollisionResult()
+    req.security_margin = clearance
     for k in np.flatnonzero(near):
         res.clear()
         if coal.collide(grip.geometries[k], grip.placements[k], solid, solid_tf, req, res):

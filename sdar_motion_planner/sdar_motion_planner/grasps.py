@@ -33,6 +33,7 @@ from sdar_description.grasp_room import (
 from sdar_description.grasp_room import grasp_height as room_grasp_height
 from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
 from sdar_task_planner.geometry import footprints_conflict
+from sdar_task_planner.grasp_constraints import GraspRoom
 
 from .collision import object_transform
 
@@ -154,13 +155,56 @@ def fingers_clear(
     *,
     objects: Mapping[int, ObjectSpec],
     neighbours: Mapping[int, Pose2],
-    margin: float = 0.0,
 ) -> bool:
-    """True when the open finger tips, seen from above, keep ``margin`` [m] from neighbours.
+    """True when no neighbour blocks the grasp's closing direction (the grasp-room model).
 
-    A quick filter before the exact 3-D check: the footprint of each modelled finger tip
-    at the grasp's pre-grasp opening, around the object's centre line.
+    The task planner's model (:class:`~sdar_task_planner.grasp_constraints.GraspRoom`:
+    the open 2F-85 and wrist 3, top-down at the pre-grasp opening, against each
+    neighbour's solid, in Coal), so that SDAR-M and SDAR-T agree on which grasps have
+    room. A quick filter before the exact 3-D check of the whole arm; a 2-D footprint
+    test that ignored heights refused grasps above shorter neighbours that SDAR-T
+    counted on, and the two layers livelocked.
     """
+    room = _room(cell)
+    index = _direction_index(room, spec, grasp)
+    if index is None:
+        return _fingers_clear_2d(cell, grasp, spec, pose, objects=objects, neighbours=neighbours)
+    for oid, other in neighbours.items():
+        if room.blocked(spec, pose, objects[oid], other) >> index & 1:
+            return False
+    return True
+
+
+_ROOMS: dict[int, GraspRoom] = {}
+
+
+def _room(cell: Cell) -> GraspRoom:
+    """One cached grasp-room model per cell object."""
+    room = _ROOMS.get(id(cell))
+    if room is None or room.cell is not cell:
+        room = _ROOMS[id(cell)] = GraspRoom(cell)
+    return room
+
+
+def _direction_index(room: GraspRoom, spec: ObjectSpec, grasp: Grasp) -> int | None:
+    """The grasp's closing direction in the shared grasp set (None: not one of them)."""
+    for k, d in enumerate(room.grasps(spec)):
+        turn = (d.closing_angle - grasp.closing_angle) % (2 * math.pi)
+        if min(turn, 2 * math.pi - turn) < 1e-9 and abs(d.width - grasp.width) < 1e-9:
+            return k
+    return None
+
+
+def _fingers_clear_2d(
+    cell: Cell,
+    grasp: Grasp,
+    spec: ObjectSpec,
+    pose: Pose2,
+    *,
+    objects: Mapping[int, ObjectSpec],
+    neighbours: Mapping[int, Pose2],
+) -> bool:
+    """The finger tips' footprints at the pre-grasp opening, seen from above (any height)."""
     yaw = grasp.yaw_at(pose)
     centre_xy = object_transform(spec, pose)[:2, 3]
     ext = finger_extent(cell, grasp.opening)
@@ -173,6 +217,6 @@ def fingers_clear(
             yaw,
         )
         for oid, other in neighbours.items():
-            if footprints_conflict(pad, centre, objects[oid], other, margin=margin):
+            if footprints_conflict(pad, centre, objects[oid], other):
                 return False
     return True

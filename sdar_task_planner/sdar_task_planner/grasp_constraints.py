@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from sdar_description.cell import Cell
 from sdar_description.grasp_room import (
+    GRASP_CLEARANCE,
     GraspDirection,
     grasp_directions,
     gripper_hits,
@@ -42,11 +43,16 @@ class GraspRoom:
     Args:
         cell: the cell (gripper geometry, ``tabletop.max_grasp_width``).
         wrist: include ``wrist_3_link`` with the gripper (it rides rigidly on tool0).
+        clearance: [m] a grasp closer than this to a neighbour is blocked (default: the
+            motion planner's collision margin).
     """
 
-    def __init__(self, cell: Cell, *, wrist: bool = True) -> None:
+    def __init__(
+        self, cell: Cell, *, wrist: bool = True, clearance: float = GRASP_CLEARANCE
+    ) -> None:
         self.cell = cell
         self.wrist = wrist
+        self.clearance = clearance
         self._grasps: dict[ObjectSpec, tuple[GraspDirection, ...]] = {}
         self._pairs: dict[tuple[int | float, ...], int] = {}
         self._reach: dict[ObjectSpec, float] = {}
@@ -76,7 +82,7 @@ class GraspRoom:
                 key=lambda s: s.reach_xy,
                 default=None,
             )
-            hit = (hit.reach_xy if hit else 0.0) + math.hypot(off[0], off[1])
+            hit = (hit.reach_xy if hit else 0.0) + math.hypot(off[0], off[1]) + self.clearance
             self._reach[spec] = hit
         return hit
 
@@ -129,6 +135,7 @@ class GraspRoom:
                     other_size=other.size,
                     other_pose=(other_pose.x, other_pose.y, other_pose.theta),
                     wrist=self.wrist,
+                    clearance=self.clearance,
                 ):
                     hit |= 1 << g
             self._pairs[key] = hit
