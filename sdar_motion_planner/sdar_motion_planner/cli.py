@@ -53,7 +53,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def task_only_document(instance, limits, cell_file: Path, seed: int) -> tuple[dict, bool]:
     """Plan an instance with SDAR-T alone and build its ``sdar-plan/1`` document."""
-    options = TaskPlannerOptions(margin=limits.clearance)
+    from sdar_description.cell import load_cell
+    from sdar_task_planner.grasp_constraints import GraspRoom
+
+    # The grasp-room model of the cell, as the full planner uses it.
+    room = GraspRoom(load_cell(cell_file))
+    options = TaskPlannerOptions(margin=limits.clearance, grasp_room=room)
     result = plan_task_only(instance, limits, options=options, rng=np.random.default_rng(seed))
     b = result.bounds
     metrics = {
@@ -96,7 +101,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     doc, ok = task_only_document(instance, limits, Path(args.cell), args.seed)
     write_plan(doc, args.out, compact=args.compact)
     if args.figures:
-        figures.write_plan_figures(doc, instance, args.figures)
+        from sdar_description.cell import load_cell
+
+        figures.write_plan_figures(doc, instance, args.figures, cell=load_cell(args.cell))
     m = doc["metrics"]
     for step in doc["steps"]:
         moves = ", ".join(
@@ -141,7 +148,7 @@ def _plan_full(args: argparse.Namespace, instance) -> int:
     doc = result.document(instance, cell)
     write_plan(doc, args.out, compact=args.compact)
     if args.figures:
-        figures.write_plan_figures(doc, instance, args.figures)
+        figures.write_plan_figures(doc, instance, args.figures, cell=cell)
     m = result.metrics
     if not result.success:
         raise CliError(f"{result.status}: {result.message} (partial plan in {args.out})")
