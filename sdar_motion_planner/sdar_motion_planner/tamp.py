@@ -106,6 +106,7 @@ class SdarM:
         q: list[float],
         *,
         accept: Accept,
+        index: int = 0,
     ) -> StepOutcome:
         """Choose and plan one of SDAR-T's candidates (or a fallback)."""
         result = self.planner.plan_step(task_plan, current, goal, np.asarray(q, dtype=float))

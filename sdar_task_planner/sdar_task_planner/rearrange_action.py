@@ -393,9 +393,10 @@ class RearrangeAction:
             return self._result(goal_handle, Rearrange.Result.INVALID_GOAL, str(err))
         self.goal_publisher.publish(goal.goal)
         options = self.options
+        motion = _PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks)
         world: World
         if executing:
-            world = _ExecutedWorld(self, goal_handle, objects, target)
+            world = _ExecutedWorld(self, goal_handle, objects, target, motion)
         else:
             world = PlanOnlyWorld(cancel=lambda: goal_handle.is_cancel_requested)
         session = RearrangeSession(
@@ -403,7 +404,7 @@ class RearrangeAction:
             current,
             target,
             options,
-            _PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks),
+            motion,
             q_start=list(self.home),
             world=world,
             max_steps=goal.max_steps or self.max_steps,
@@ -464,11 +465,12 @@ class _PlanMotionService:
     def __init__(self, action: RearrangeAction, goal_handle, objects, allow_fallbacks: bool):
         self.action, self.goal_handle = action, goal_handle
         self.objects, self.allow_fallbacks = objects, allow_fallbacks
-        self.index = 0
+        self.index = self.remaining = 0  # of the step being planned (feedback)
 
-    async def plan(self, task_plan, current, goal, q, *, accept) -> StepOutcome:
+    async def plan(self, task_plan, current, goal, q, *, accept, index=0) -> StepOutcome:
         """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING)."""
-        remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
+        self.index = index
+        self.remaining = remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
         self.goal_handle.publish_feedback(
             Rearrange.Feedback(
                 step_index=self.index,
@@ -518,8 +520,8 @@ class _PlanMotionService:
 class _ExecutedWorld:
     """EXECUTE: steps run through ``/sdar/execute_motion``, the table seen on /sdar/objects."""
 
-    def __init__(self, action: RearrangeAction, goal_handle, objects, target) -> None:
-        self.action, self.goal_handle = action, goal_handle
+    def __init__(self, action: RearrangeAction, goal_handle, objects, target, motion) -> None:
+        self.action, self.goal_handle, self.motion = action, goal_handle, motion
         self.objects, self.target = objects, target
         self.replanned: list[str] = []
         self.execution_time_s = 0.0
@@ -543,6 +545,7 @@ class _ExecutedWorld:
                 step_index=index,
                 phase=phase,
                 current_sub_task=response.motion.sub_task,
+                objects_remaining=self.motion.remaining,
                 message=message,
             )
         )

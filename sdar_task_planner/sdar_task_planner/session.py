@@ -110,8 +110,9 @@ class MotionLayer(Protocol):
         q: list[float],
         *,
         accept: Accept,
+        index: int = 0,
     ) -> StepOutcome:
-        """One planned step.
+        """One planned step (``index``: the step's number in the session).
 
         ``accept(outcome)`` says why the session would refuse a step (None: progress); a
         layer with several realisations may use it to choose.
@@ -321,7 +322,7 @@ class RearrangeSession:
                     return None
                 return monitor.refusal(outcome.records(), outcome.after(before), self._measure)
 
-            outcome = await self._plan(task_plan, current, q, refusal, tally)
+            outcome = await self._plan(task_plan, current, q, refusal, tally, index)
             if not outcome.ok:
                 tally.planning_s += time.perf_counter() - t_plan
                 ids = sorted({i for c in task_plan.candidates for i in c.object_ids})
@@ -329,7 +330,7 @@ class RearrangeSession:
             why = refusal(outcome)
             if why is not None:
                 outcome, stop = await self._make_room(
-                    task_plan, current, q, why, outcome, refusal, tally
+                    task_plan, current, q, why, outcome, refusal, tally, index
                 )
                 if stop is not None:
                     tally.planning_s += time.perf_counter() - t_plan
@@ -368,8 +369,11 @@ class RearrangeSession:
         q: list[float],
         accept: Accept,
         tally: _Tally,
+        index: int,
     ) -> StepOutcome:
-        outcome = await self.motion.plan(task_plan, current, self.goal, q, accept=accept)
+        outcome = await self.motion.plan(
+            task_plan, current, self.goal, q, accept=accept, index=index
+        )
         tally.ik_s += outcome.ik_time_s
         tally.motion_s += outcome.motion_time_s
         return outcome
@@ -383,6 +387,7 @@ class RearrangeSession:
         outcome: StepOutcome,
         accept: Accept,
         tally: _Tally,
+        index: int,
     ) -> tuple[StepOutcome, str | None]:
         """Before a repeat: move the neighbours that free a grasp, or let it through once.
 
@@ -408,6 +413,7 @@ class RearrangeSession:
                 q,
                 accept,
                 tally,
+                index,
             )
             if alt.ok and accept(alt) is None:
                 alt.added = ADDED_MAKE_ROOM

@@ -136,6 +136,7 @@ class SymbolicMotion:
         q: list[float],
         *,
         accept: Accept,
+        index: int = 0,
     ) -> StepOutcome:
         """One symbolic step from SDAR-T's candidates."""
         t0 = time.perf_counter()
