@@ -223,9 +223,15 @@ def run_bench(args: argparse.Namespace) -> int:
     limits = load_limits(args.cell)
     workers = args.workers or 2
     if args.suite:
-        from .evaluation import run_suite
+        from .evaluation import METHODS, run_suite
 
-        doc = run_suite(args.suite, args.out, cell_file=args.cell, workers=args.workers)
+        methods = tuple(m for m in (args.methods or "").split(",") if m) or tuple(METHODS)
+        unknown = [m for m in methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
+        doc = run_suite(
+            args.suite, args.out, cell_file=args.cell, workers=args.workers, methods=methods
+        )
         s = doc["summary"]
         resumed = f", {doc['resumed']} resumed" if doc["resumed"] else ""
         print(

@@ -263,6 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--out", type=Path, default=Path("out/bench"), help="--suite output")
     bench.add_argument(
+        "--methods",
+        default=None,
+        help="--suite: comma-separated methods to run (default: all; e.g. sdar)",
+    )
+    bench.add_argument(
         "--workers", type=int, default=None, help="parallel processes (default: all cores)"
     )
     bench.add_argument("--json", action="store_true", help="print JSON")
