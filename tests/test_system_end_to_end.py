@@ -51,7 +51,10 @@ def _start_cell(launch, instance_file, *, real_time_factor=1.5, **task_planner_p
         real_time_factor=real_time_factor,
         state_rate=STATE_RATE,
     )
-    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True)
+    # On a loaded machine the simulation lags its trajectories by more than a real
+    # controller does; these tests are about the closed loop, the shim's tracking checks
+    # have their own tests (test_system_execution.py).
+    launch("sdar_ur_driver_shim", "ur_driver_shim_node", use_sim_time=True, path_tolerance=0.3)
     planner = launch("sdar_motion_planner", "motion_planner_node")
     tasks = launch(
         "sdar_task_planner", "task_planner_node", use_sim_time=True, **task_planner_params

@@ -20,10 +20,8 @@ from pathlib import Path
 
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from sdar_description.tabletop import TabletopLimits, cell_summary, joint_names
 from sensor_msgs.msg import JointState
 
@@ -53,6 +51,7 @@ from .session import (
     Stop,
     World,
 )
+from .steady_alarms import SteadyAlarms
 
 _STATUS_NAMES = {
     Rearrange.Result.SUCCEEDED: "SUCCEEDED",
@@ -112,7 +111,7 @@ class RearrangeAction:
         self.home = home + home
         # Every wait that guards against silence runs on the steady clock: with
         # use_sim_time a stopped /clock would stop a node-clock timer, and its watchdog.
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._alarms = SteadyAlarms(node)
         self._goal_lock = threading.Lock()
         self._active_goal: str | None = None
         group = ReentrantCallbackGroup()
@@ -179,14 +178,7 @@ class RearrangeAction:
 
     async def _sleep(self, seconds: float) -> None:
         """Sleep on the steady clock (a stalled /clock must not stall a watchdog)."""
-        future = Future()
-        timer = self.node.create_timer(
-            seconds, lambda: future.done() or future.set_result(True), clock=self._steady
-        )
-        try:
-            await future
-        finally:
-            self.node.destroy_timer(timer)
+        await self._alarms.sleep(seconds)
 
     async def _call(self, request: PlanMotion.Request) -> PlanMotion.Response | None:
         """Call /sdar/plan_motion; None when it is not up or does not answer in time.
@@ -214,11 +206,8 @@ class RearrangeAction:
                 self.client.remove_pending_request(future)
                 future.set_result(None)
 
-        timer = self.node.create_timer(self.service_timeout, expire, clock=self._steady)
-        try:
-            return await future
-        finally:
-            self.node.destroy_timer(timer)
+        self._alarms.at(time.monotonic() + self.service_timeout, expire)
+        return await future
 
     def _result(self, goal_handle, status: int, message: str, **fields) -> Rearrange.Result:
         result = Rearrange.Result(status=status, message=message, **fields)

@@ -20,14 +20,13 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from sdar_description.cell import load_cell
 from sdar_description.config_paths import default_cell_file
 from sdar_task_planner.node_parameters import ConfigurationError, ParameterError
+from sdar_task_planner.steady_alarms import SteadyAlarms
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -109,7 +108,7 @@ class UrDriverShimNode(Node):
         self.program_running: dict[str, bool | None] = dict.fromkeys(self.arms)  # None = unheard
         self._goal_lock = threading.Lock()
         self._active_goal: str | None = None  # id of the goal driving the arms
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._alarms = SteadyAlarms(self)
         self._warned: dict[str, float] = {}
         # One at a time and in order: concurrent callbacks would mix positions and
         # stamps of different measurements.
@@ -230,14 +229,7 @@ class UrDriverShimNode(Node):
 
     async def _sleep_wall(self, seconds: float) -> None:
         """Sleep on the steady clock (the sim clock may stall or not run yet)."""
-        future = Future()
-        timer = self.create_timer(
-            seconds, lambda: future.done() or future.set_result(True), clock=self._steady
-        )
-        try:
-            await future
-        finally:
-            self.destroy_timer(timer)
+        await self._alarms.sleep(seconds)
 
     def _send(self, arm: str, joints, q, qd, times, start: float) -> None:
         ns = round(start * 1e9)
