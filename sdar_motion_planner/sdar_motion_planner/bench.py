@@ -176,7 +176,9 @@ def motion_bench(cell_file, seeds: int, workers: int) -> dict:
         for n in (6, 8, 10, 12, 14, 16)
         for s in range(seeds)
     ]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    from .evaluation import case_context
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=case_context()) as pool:
         rows = list(pool.map(_motion_case, cases))
     steps = [t for r in rows for t in r["step_plan_times_s"]]
     ik = sum(r["ik_time_s"] for r in rows)

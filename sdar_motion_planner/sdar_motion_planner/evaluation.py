@@ -253,6 +253,19 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
     }
 
 
+def case_context() -> multiprocessing.context.BaseContext:
+    """Where case processes come from: a fork server, never a fork of the caller.
+
+    The caller may have threads (an rclpy executor, a test runner's, BLAS's): a forked
+    copy of a multi-threaded process can deadlock or crash (seen: a segfault in the
+    garbage collector of a child forked from a process that had run rclpy). The fork
+    server is a clean single-threaded process with the planner's modules imported once.
+    """
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["sdar_motion_planner.evaluation"])
+    return context
+
+
 def _case_process(job: tuple, conn) -> None:
     """Worker process body: run one job, send its row (or the exception) back."""
     try:
@@ -358,7 +371,7 @@ def run_suite(
     total = len(rows) + len(jobs)
     t0 = time.monotonic()
     _progress(len(rows), total, t0, f"resumed {len(rows)}" if rows else "")
-    context = multiprocessing.get_context("fork")
+    context = case_context()
     running: dict[Any, tuple[tuple, Any, float]] = {}  # process -> (job, pipe, start)
     pending = list(jobs)
     while pending or running:
