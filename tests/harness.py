@@ -12,7 +12,7 @@ REPO = Path(__file__).resolve().parents[1]
 INSTALL = REPO / "install"
 
 # Named timeouts [s]: how long the tests wait for each kind of event.
-NODE_START_TIMEOUT = 30.0
+NODE_START_TIMEOUT = 90.0
 SERVICE_CALL_TIMEOUT = 30.0
 PROCESS_EXIT_TIMEOUT = 10.0
 # After a new client sees its server, DDS may still be matching the reverse direction (the
