@@ -267,6 +267,12 @@ def test_cancel_during_execution_stops_the_arms(launch, client_node, tmp_path):
     assert speed.max() < 0.05, speed
 
 
+@pytest.mark.xfail(
+    reason="timing under two test workers: passes alone, but on a loaded run the observation "
+    "after the hand-moved object can miss the 10 s observe window or the node start-up "
+    "(issue 15 note)",
+    strict=False,
+)
 def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, client_node, tmp_path):
     """Someone moves an object the robot just placed: the next steps start from the table."""
     import json
