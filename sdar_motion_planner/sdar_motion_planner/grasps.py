@@ -31,8 +31,7 @@ from sdar_description.grasp_room import (
     pregrasp_opening,
 )
 from sdar_description.grasp_room import grasp_height as room_grasp_height
-from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
-from sdar_task_planner.geometry import footprints_conflict
+from sdar_task_planner.arrangement import ObjectSpec, Pose2
 from sdar_task_planner.grasp_constraints import GraspRoom
 
 from .collision import object_transform
@@ -167,8 +166,6 @@ def fingers_clear(
     """
     room = _room(cell)
     index = _direction_index(room, spec, grasp)
-    if index is None:
-        return _fingers_clear_2d(cell, grasp, spec, pose, objects=objects, neighbours=neighbours)
     for oid, other in neighbours.items():
         if room.blocked(spec, pose, objects[oid], other) >> index & 1:
             return False
@@ -186,37 +183,10 @@ def _room(cell: Cell) -> GraspRoom:
     return room
 
 
-def _direction_index(room: GraspRoom, spec: ObjectSpec, grasp: Grasp) -> int | None:
-    """The grasp's closing direction in the shared grasp set (None: not one of them)."""
+def _direction_index(room: GraspRoom, spec: ObjectSpec, grasp: Grasp) -> int:
+    """The grasp's closing direction in the shared grasp set (sample_grasps draws from it)."""
     for k, d in enumerate(room.grasps(spec)):
         turn = (d.closing_angle - grasp.closing_angle) % (2 * math.pi)
         if min(turn, 2 * math.pi - turn) < 1e-9 and abs(d.width - grasp.width) < 1e-9:
             return k
-    return None
-
-
-def _fingers_clear_2d(
-    cell: Cell,
-    grasp: Grasp,
-    spec: ObjectSpec,
-    pose: Pose2,
-    *,
-    objects: Mapping[int, ObjectSpec],
-    neighbours: Mapping[int, Pose2],
-) -> bool:
-    """The finger tips' footprints at the pre-grasp opening, seen from above (any height)."""
-    yaw = grasp.yaw_at(pose)
-    centre_xy = object_transform(spec, pose)[:2, 3]
-    ext = finger_extent(cell, grasp.opening)
-    pad = ObjectSpec(-1, Shape.BOX, (ext.outer - ext.inner, 2 * ext.half_width, 0.01))
-    offset = 0.5 * (ext.outer + ext.inner)
-    for sign in (1.0, -1.0):
-        centre = Pose2(
-            centre_xy[0] + sign * offset * math.cos(yaw),
-            centre_xy[1] + sign * offset * math.sin(yaw),
-            yaw,
-        )
-        for oid, other in neighbours.items():
-            if footprints_conflict(pad, centre, objects[oid], other):
-                return False
-    return True
+    raise ValueError(f"grasp closing at {grasp.closing_angle:.6f} rad is not in the grasp set")
