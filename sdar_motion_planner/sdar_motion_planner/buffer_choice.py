@@ -6,8 +6,9 @@ from collections.abc import Mapping
 
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
 from sdar_task_planner.geometry import footprints_conflict
+from sdar_task_planner.grasp_constraints import buffer_interference
 
-from .grasps import fingers_clear
+from .grasps import fingers_clear, grasp_room
 from .scene_state import PlannerState
 
 
@@ -45,7 +46,9 @@ class BufferChoice(PlannerState):
         A grasp keeps its place on the object from pick to place, so an object whose
         free grasps at a buffer are all blocked at its goal (by the objects at their
         goals) could only go from buffer to buffer. Buffers where some grasp that is
-        free at the goal is also free are kept; when there is none, all are.
+        free at the goal is also free are kept; when there is none, all are. Those in
+        fewest other objects' grasp room come first, nearest first among equals (the task
+        planner's order search counts on a buffer being out of everybody's way).
         """
         spec = self.objects[oid]
         at_goals = {j: p for j, p in goal.items() if j != oid}
@@ -56,8 +59,6 @@ class BufferChoice(PlannerState):
                 self.cell, g, spec, goal[oid], objects=self.objects, neighbours=at_goals
             )
         ]
-        if not for_goal:
-            return targets
         objects = dict(self.objects)
         neighbours = dict(remaining)
         for k, (other, pose) in enumerate(extra):
@@ -72,5 +73,17 @@ class BufferChoice(PlannerState):
             )
 
         count = self.options.buffer_candidates
-        good = [t for t in targets if regraspable(t)]
-        return good[:count] if good else targets[:count]
+        good = [t for t in targets if regraspable(t)] if for_goal else []
+        good = good or list(targets)
+        table = {**remaining, **{other.id: pose for other, pose in extra}}
+        table.pop(oid, None)
+        done = [
+            j for j, p in table.items() if p.close_to(goal[j], position_tol=1e-4, angle_tol=1e-4)
+        ]
+        room = grasp_room(self.cell)
+        good.sort(
+            key=lambda p: buffer_interference(
+                room, self.objects, oid, p, table=table, goal=goal, done=done
+            )
+        )
+        return good[:count]

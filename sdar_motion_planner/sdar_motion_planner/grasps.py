@@ -164,7 +164,7 @@ def fingers_clear(
     test that ignored heights refused grasps above shorter neighbours that SDAR-T
     counted on, and the two layers livelocked.
     """
-    room = _room(cell)
+    room = grasp_room(cell)
     index = _direction_index(room, spec, grasp)
     for oid, other in neighbours.items():
         if room.blocked(spec, pose, objects[oid], other) >> index & 1:
@@ -175,7 +175,7 @@ def fingers_clear(
 _ROOMS: dict[int, GraspRoom] = {}
 
 
-def _room(cell: Cell) -> GraspRoom:
+def grasp_room(cell: Cell) -> GraspRoom:
     """One cached grasp-room model per cell object."""
     room = _ROOMS.get(id(cell))
     if room is None or room.cell is not cell:

@@ -538,3 +538,33 @@ def buffer_keeps_room(
             if free and all(mask >> g & 1 for g in free):
                 return False
     return True
+
+
+def buffer_interference(
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    oid: int,
+    pose: Pose2,
+    *,
+    table: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    done: Iterable[int],
+) -> int:
+    """How many grasp sets ``oid`` put down at ``pose`` reaches into.
+
+    Counts the objects of ``table`` whose grasps where they lie, and the unfinished ones
+    whose grasps at their goals, it blocks at least one of. 0 is what the order search
+    (:mod:`.order_search`) assumes of a buffer: free space, in nobody's way.
+    """
+    spec = objects[oid]
+    done_set = set(done)
+    count = 0
+    for i, p in table.items():
+        if i == oid:
+            continue
+        for q in [p] if i in done_set else [p, goal[i]]:
+            if math.hypot(q.x - pose.x, q.y - pose.y) > room.reach(objects[i]) + spec.radius_xy:
+                continue
+            if room.blocked(objects[i], q, spec, pose):
+                count += 1
+    return count

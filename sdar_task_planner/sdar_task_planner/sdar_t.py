@@ -31,6 +31,7 @@ from .dependency_graph import (
     classify,
 )
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
+from .order_search import next_steps, plan_order
 
 ARMS = ("left", "right")
 
@@ -183,6 +184,10 @@ class TaskPlannerOptions:
         mfvs_exact_limit: largest component [objects] for exact MFVS.
         grasp_room: the gripper model for grasp-room dependencies; None plans with
             footprints only.
+        order_search: with ``grasp_room``, search the fewest-actions order in the
+            grasp-room model (:mod:`.order_search`) and offer the steps that follow it
+            before the peeling order's candidates.
+        order_budget: nodes the order search expands at most per weighting.
     """
 
     max_candidates: int = 12
@@ -191,6 +196,8 @@ class TaskPlannerOptions:
     angle_tol: float = 1e-2
     mfvs_exact_limit: int = 20
     grasp_room: GraspRoom | None = field(default=None, compare=False, repr=False)
+    order_search: bool = True
+    order_budget: int = 3000
 
 
 def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
@@ -265,6 +272,7 @@ def plan_next_step(
 
     off_table = [h for h in held if h is not None]
     graph = dependency_graph(objects, current, goal, options, off_table=off_table)
+    footprint = graph
     analysis = None
     if options.grasp_room is not None:
         analysis = analyse(
@@ -276,6 +284,8 @@ def plan_next_step(
     candidates = _candidates(planning, structure, current, goal, options)
     if analysis is not None:
         candidates = _grasp_room_candidates(candidates, analysis, planning, current, goal, options)
+        if options.order_search and not off_table:
+            candidates = _ordered_candidates(objects, current, goal, footprint, options, candidates)
     need_buffer = any(c.buffers for c in candidates)
     grip = GripperAction.CLOSE if candidates else GripperAction.NONE
     return TaskPlan(
@@ -386,6 +396,68 @@ def _grasp_room_candidates(
         )
         for sub in single_candidates(ArmTask.move(oid, to_buffer=not to_goal), current, goal):
             keep(sub)
+    return out
+
+
+def _ordered_candidates(
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    footprint: DependencyGraph,
+    options: TaskPlannerOptions,
+    peeled: list[SubTask],
+) -> list[SubTask]:
+    """The candidates with the steps that follow the searched fewest-actions order first.
+
+    Ranking: pairs that keep the order's action count; the peeling order's pairs that
+    send nothing to a buffer (they cost no action either); pairs of the order that
+    change it; the order's next move alone (a step more); the rest of ``peeled``.
+    """
+    assert options.grasp_room is not None
+    found = plan_order(
+        options.grasp_room,
+        objects,
+        current,
+        goal,
+        done=footprint.done,
+        footprint=footprint.successors,
+        budget=options.order_budget,
+    )
+    if found is None:
+        return peeled
+    model, loc, order, _ = found
+    succ = footprint.successors
+    keep: list[SubTask] = []
+    change: list[SubTask] = []
+    alone: list[SubTask] = []
+    for a, b, keeps in next_steps(model, loc, order):
+        ta = ArmTask.move(a.object_id, to_buffer=a.to_buffer)
+        if b is None:
+            alone += single_candidates(ta, current, goal)
+            continue
+        tb = ArmTask.move(b.object_id, to_buffer=b.to_buffer)
+        if a.swap_with is not None:
+            kind = SubTaskKind.SWAP
+        elif a.to_buffer or b.to_buffer:
+            kind = SubTaskKind.CYCLE
+        elif b.object_id in succ.get(a.object_id, ()) or a.object_id in succ.get(b.object_id, ()):
+            kind = SubTaskKind.CHAIN
+        else:
+            kind = SubTaskKind.INDEPENDENT
+        (keep if keeps else change).extend(assign_arms(kind, ta, tb, current, goal))
+    direct = [c for c in peeled if len(c.object_ids) == 2 and not c.buffers]
+    return _merge([*keep, *direct, *change, *alone], peeled, options.max_candidates)
+
+
+def _merge(first: list[SubTask], then: list[SubTask], limit: int) -> list[SubTask]:
+    """``first`` then ``then``, each pairing of objects and destinations once, ``limit`` at most."""
+    out: list[SubTask] = []
+    seen: set[tuple[tuple[int | None, bool], ...]] = set()
+    for sub in (*first, *then):
+        ident = tuple((t.object_id, t.to_buffer) for t in (sub.left, sub.right))
+        if ident not in seen and len(out) < limit:
+            seen.add(ident)
+            out.append(sub)
     return out
 
 

@@ -17,7 +17,7 @@ from sdar_description.tabletop import TabletopLimits
 from .arrangement import Instance, ObjectSpec, Pose2
 from .bounds import PlanBounds
 from .buffers import sample_buffers
-from .grasp_constraints import GraspRoom, buffer_keeps_room
+from .grasp_constraints import GraspRoom, buffer_interference, buffer_keeps_room
 from .plan_format import Move, PlanStep
 from .sdar_t import ARMS, ArmAction, SubTask, TaskPlan, TaskPlannerOptions
 from .session import SUCCESS, Accept, StepOutcome, plan_only
@@ -61,8 +61,8 @@ def realise_candidate(
     """Destinations for a candidate's objects, buffers sampled; None if no buffer fits.
 
     With ``room``, a buffer must leave every grasp room intact
-    (:func:`.grasp_constraints.buffer_keeps_room`); the nearest of ``buffer_count``
-    sampled poses that does is taken.
+    (:func:`.grasp_constraints.buffer_keeps_room`); of ``buffer_count`` sampled poses
+    that do, the one in fewest objects' grasp room (ties: the nearest) is taken.
     """
     lifted = set(candidate.object_ids)
     remaining_on_table = {i: p for i, p in current.items() if i not in lifted}
@@ -104,6 +104,11 @@ def realise_candidate(
                     for p in found
                     if buffer_keeps_room(room, objects, oid, p, table=after, goal=goal, done=done)
                 ]
+                found.sort(
+                    key=lambda p: buffer_interference(
+                        room, objects, oid, p, table=after, goal=goal, done=done
+                    )
+                )
             if not found:
                 return None
             target = found[0]

@@ -1,0 +1,427 @@
+"""A fewest-actions single-arm order under the grasp-room model (guides SDAR-T's pairing).
+
+SDAR-T peels the dependency graph greedily. With grasp room that greed costs actions:
+an object placed early can take the last free grasp of a neighbour, which then has to
+go through a buffer, and a buffered object can box in a goal. This module searches
+the symbolic problem instead and returns a sequence of single-arm moves with the
+fewest actions it finds; SDAR-T offers the dual-arm steps that follow it first.
+
+The model (the same geometry as :mod:`.grasp_constraints`):
+
+* every object is at its current pose (``CUR``), at its goal (``GOAL``) or in a
+  buffer (``BUF``); a buffer is free space (``sample_buffers`` keeps buffers off the
+  remaining goals and ``buffer_keeps_room`` off every grasp), so a buffered object
+  blocks nothing and can be picked with any grasp;
+* a move to the goal needs the goal footprint free of objects at their current poses
+  and one grasp free at both ends (the fingers hold the object where they closed);
+  from a buffer only the goal end counts;
+* a move to a buffer needs one free grasp where the object is; an object at its goal
+  goes to a buffer only when it blocks a grasp of an unfinished object.
+
+Search: A* on the action count with ``h`` = objects not at their goal (admissible),
+ties broken towards deeper nodes. A move to the goal that blocks no grasp of any other
+object is applied at once (it commutes with every other move and only frees space), so
+the search branches only where moves interfere. A node budget bounds the time; on a
+budget overrun the search returns None and SDAR-T keeps its own ranking.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from .arrangement import ObjectSpec, Pose2
+from .grasp_constraints import GraspRoom
+
+CUR, GOAL, BUF = 0, 1, 2
+
+
+@dataclass(frozen=True, slots=True)
+class OrderMove:
+    """One single-arm move of the searched order."""
+
+    object_id: int
+    to_buffer: bool
+    swap_with: int | None = None
+
+
+class OrderModel:
+    """The symbolic grasp-room problem ``current → goal`` (all objects on the table)."""
+
+    def __init__(
+        self,
+        room: GraspRoom,
+        objects: Mapping[int, ObjectSpec],
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        *,
+        done: Iterable[int],
+        footprint: Mapping[int, Iterable[int]],
+        swaps: bool = True,
+    ) -> None:
+        """``footprint``: unfinished id → the ids whose current footprints overlap its goal.
+
+        ``swaps``: two-cycles may be one dual-arm swap; False models a single arm.
+        """
+        self.ids = sorted(goal)
+        self.index = {oid: k for k, oid in enumerate(self.ids)}
+        done_set = set(done)
+        self.start = tuple(GOAL if oid in done_set else CUR for oid in self.ids)
+        n = len(self.ids)
+        self.full = [(1 << len(room.grasps(objects[oid]))) - 1 for oid in self.ids]
+        self.block = [
+            tuple(self.index[j] for j in footprint.get(oid, ()) if j in self.index)
+            for oid in self.ids
+        ]
+        self.poses = poses = [(current[oid], goal[oid]) for oid in self.ids]
+        # masks[k][where] = [(m, where_m, mask)]: object m at pose where_m blocks k's grasps.
+        self.masks: list[tuple[list[tuple[int, int, int]], list[tuple[int, int, int]]]] = []
+        for k, oid in enumerate(self.ids):
+            spec = objects[oid]
+            reach = room.reach(spec)
+            per: list[list[tuple[int, int, int]]] = [[], []]
+            for where in (CUR, GOAL):
+                if where == CUR and self.start[k] == GOAL:
+                    continue
+                p = poses[k][where]
+                for m in range(n):
+                    if m == k:
+                        continue
+                    other = objects[self.ids[m]]
+                    for where_m in (CUR, GOAL):
+                        if where_m == CUR and self.start[m] == GOAL:
+                            continue
+                        q = poses[m][where_m]
+                        if math.hypot(q.x - p.x, q.y - p.y) > reach + other.radius_xy:
+                            continue
+                        mask = room.blocked(spec, p, other, q, close=True)
+                        if mask:
+                            per[where].append((m, where_m, mask))
+            self.masks.append((per[0], per[1]))
+        self.swaps = [
+            (k, m)
+            for k in range(n)
+            for m in self.block[k]
+            if swaps and k < m and k in self.block[m]
+        ]
+        # Who each object at its goal blocks (for the "harmless move" and make-room tests).
+        self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+        for k in range(n):
+            for where in (CUR, GOAL):
+                for m, where_m, _ in self.masks[k][where]:
+                    if where_m == GOAL:
+                        self.blocks_at_goal[m].append((k, where))
+
+    def free(self, k: int, where: int, loc: tuple[int, ...]) -> int:
+        """Mask of k's grasps at ``where`` free of the objects placed as in ``loc``."""
+        blocked = 0
+        for m, where_m, mask in self.masks[k][where]:
+            if loc[m] == where_m:
+                blocked |= mask
+        return self.full[k] & ~blocked
+
+    def footprint_free(self, k: int, loc: tuple[int, ...]) -> bool:
+        """True when no object at its current pose overlaps k's goal."""
+        return all(loc[m] != CUR for m in self.block[k])
+
+    def to_goal_grasps(self, k: int, pick: tuple[int, ...], place: tuple[int, ...]) -> int:
+        """Grasps with which k can go to its goal: free at pick time and at place time."""
+        if not self.footprint_free(k, place):
+            return 0
+        at_goal = self.free(k, GOAL, place)
+        return at_goal & self.free(k, CUR, pick) if pick[k] == CUR else at_goal
+
+    def harms(self, k: int, loc: tuple[int, ...]) -> bool:
+        """True when k at its goal blocks a grasp another object still needs.
+
+        A grasp where an object lies matters while it lies there; a goal grasp matters
+        until the object is at its goal.
+        """
+        return any(
+            (where == CUR and loc[m] == CUR) or (where == GOAL and loc[m] != GOAL)
+            for m, where in self.blocks_at_goal[k]
+        )
+
+    def moves(
+        self, loc: tuple[int, ...]
+    ) -> list[tuple[OrderMove | tuple[OrderMove, OrderMove], tuple[int, ...]]]:
+        """Legal single-arm moves from ``loc`` and the states they lead to."""
+        out = []
+        for k, here in enumerate(loc):
+            if here != GOAL and self.to_goal_grasps(k, loc, _with(loc, k, BUF)):
+                out.append((OrderMove(self.ids[k], False), _with(loc, k, GOAL)))
+            if here == CUR and self.free(k, CUR, loc):
+                out.append((OrderMove(self.ids[k], True), _with(loc, k, BUF)))
+            elif here == GOAL and self.free(k, GOAL, loc) and self.harms(k, loc):
+                out.append((OrderMove(self.ids[k], True), _with(loc, k, BUF)))
+        # Two-cycles: both lifted, placed crosswise (a dual-arm swap, no buffer).
+        for k, m in self.swaps:
+            if loc[k] == CUR and loc[m] == CUR and self.footprint_free(k, _with(loc, m, BUF)):
+                a = OrderMove(self.ids[k], False, self.ids[m])
+                b = OrderMove(self.ids[m], False, self.ids[k])
+                if self.footprint_free(m, _with(loc, k, BUF)) and self.pair_ok(a, b, loc):
+                    out.append(((a, b), _with(_with(loc, k, GOAL), m, GOAL)))
+        return out
+
+    def settle(self, loc: tuple[int, ...]) -> tuple[tuple[int, ...], list[OrderMove]]:
+        """Apply harmless goal moves until none is left."""
+        applied: list[OrderMove] = []
+        changed = True
+        while changed:
+            changed = False
+            for k, here in enumerate(loc):
+                if (
+                    here != GOAL
+                    and not self.harms(k, loc)
+                    and self.to_goal_grasps(k, loc, _with(loc, k, BUF))
+                ):
+                    loc = _with(loc, k, GOAL)
+                    applied.append(OrderMove(self.ids[k], False))
+                    changed = True
+        return loc, applied
+
+    def separation(self, a: int, b: int) -> float:
+        """Smallest distance [m] between a's and b's current and goal points."""
+        pa, pb = self.poses[self.index[a]], self.poses[self.index[b]]
+        return min(math.hypot(p.x - q.x, p.y - q.y) for p in pa for q in pb)
+
+    def pair_ok(self, a: OrderMove, b: OrderMove, loc: tuple[int, ...]) -> bool:
+        """True when a and b can be one synchronous step from ``loc``.
+
+        Both objects are lifted before either is placed: the grasps are taken with both
+        on the table, the placements see both lifted and the other one placed.
+        """
+        ka, kb = self.index[a.object_id], self.index[b.object_id]
+        place = _with(_with(loc, ka, BUF), kb, BUF)
+        dest = {ka: BUF if a.to_buffer else GOAL, kb: BUF if b.to_buffer else GOAL}
+        for k, other in ((ka, kb), (kb, ka)):
+            seen = _with(place, other, dest[other])
+            if dest[k] == GOAL:
+                if not self.to_goal_grasps(k, loc, seen):
+                    return False
+            elif not self.free(k, loc[k], loc):
+                return False
+        return True
+
+
+def _with(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:
+    return (*loc[:k], value, *loc[k + 1 :])
+
+
+def search_order(
+    model: OrderModel, *, budget: int = 3000, weights: tuple[float, ...] = (1.0, 2.0, 4.0)
+) -> tuple[list[OrderMove], bool] | None:
+    """Fewest single-arm moves found to bring every object to its goal.
+
+    A* first (the result is optimal in the model: ``(moves, True)``); when it expands
+    ``budget`` nodes without an answer, weighted A* with each of ``weights[1:]`` in turn
+    (``(moves, False)``). None when every search ran out.
+    """
+    for w in weights:
+        found = _astar(model, budget, w)
+        if found is not None:
+            return found, w == 1.0
+    return None
+
+
+def _astar(model: OrderModel, budget: int, weight: float) -> list[OrderMove] | None:
+    start, head = model.settle(model.start)
+    tie = itertools.count()
+
+    def h(loc: tuple[int, ...]) -> int:
+        return sum(1 for v in loc if v != GOAL)
+
+    frontier = [(weight * h(start), 0, next(tie), start)]
+    parent: dict[tuple[int, ...], tuple[tuple[int, ...] | None, list[OrderMove]]] = {
+        start: (None, head)
+    }
+    cost = {start: 0}
+    expanded = 0
+    while frontier:
+        _, neg_g, _, loc = heapq.heappop(frontier)
+        g = -neg_g
+        if g > cost.get(loc, math.inf):
+            continue
+        if h(loc) == 0:
+            return _unwind(parent, loc)
+        expanded += 1
+        if expanded > budget:
+            return None
+        for move, stepped in model.moves(loc):
+            nxt, forced = model.settle(stepped)
+            done = list(move) if isinstance(move, tuple) else [move]
+            g2 = g + len(done) + len(forced)
+            if g2 < cost.get(nxt, math.inf):
+                cost[nxt] = g2
+                parent[nxt] = (loc, [*done, *forced])
+                heapq.heappush(frontier, (g2 + weight * h(nxt), -g2, next(tie), nxt))
+    return None
+
+
+def _unwind(parent, loc) -> list[OrderMove]:
+    out: list[OrderMove] = []
+    while loc is not None:
+        prev, moves = parent[loc]
+        out[:0] = moves
+        loc = prev
+    return out
+
+
+def legal(model: OrderModel, loc: tuple[int, ...], moves: list[OrderMove]) -> bool:
+    """True when ``moves`` can be done one after the other from ``loc`` (swaps together)."""
+    k = 0
+    while k < len(moves):
+        move = moves[k]
+        i = model.index[move.object_id]
+        if move.swap_with is not None:
+            if k + 1 >= len(moves) or moves[k + 1].object_id != move.swap_with:
+                return False
+            if not model.pair_ok(move, moves[k + 1], loc):
+                return False
+            loc = _with(_with(loc, i, GOAL), model.index[move.swap_with], GOAL)
+            k += 2
+            continue
+        if move.to_buffer:
+            if loc[i] == BUF or not model.free(i, loc[i], loc):
+                return False
+            loc = _with(loc, i, BUF)
+        else:
+            if loc[i] == GOAL or not model.to_goal_grasps(i, loc, _with(loc, i, BUF)):
+                return False
+            loc = _with(loc, i, GOAL)
+        k += 1
+    return True
+
+
+def next_steps(
+    model: OrderModel,
+    loc: tuple[int, ...],
+    order: list[OrderMove],
+    *,
+    lookahead: int = 8,
+    separation: float = 0.15,
+) -> list[tuple[OrderMove, OrderMove | None, bool]]:
+    """The dual-arm steps that follow ``order`` from ``loc``, best first.
+
+    ``(a, b, keeps)``: pairs of the next ``lookahead`` moves that can share a synchronous
+    step, ``keeps`` when the rest of the order stays legal after them (the step keeps its
+    action count); those first; among equals, pairs whose start and goal points stand
+    ``separation`` [m] apart first (two arms reaching into one spot collide), then
+    nearer moves before later ones; last the first move alone (``b`` None).
+    """
+    head = order[:lookahead]
+    if head and head[0].swap_with is not None:
+        return [(head[0], head[1], True)]
+    ranked: list[tuple[tuple[int, int], tuple[OrderMove, OrderMove | None, bool]]] = []
+    for i, a in enumerate(head):
+        if a.swap_with is not None:
+            continue
+        for j in range(i + 1, len(head)):
+            b = head[j]
+            if b.object_id == a.object_id:
+                break  # a's next move: not in the same step
+            if b.swap_with is not None or not model.pair_ok(a, b, loc):
+                continue
+            rest = [m for n, m in enumerate(order) if n not in (i, j)]
+            after = _with(
+                _with(loc, model.index[a.object_id], BUF if a.to_buffer else GOAL),
+                model.index[b.object_id],
+                BUF if b.to_buffer else GOAL,
+            )
+            keeps = legal(model, after, rest)
+            apart = model.separation(a.object_id, b.object_id) >= separation
+            ranked.append(((0 if keeps else 1, 0 if apart else 1, i + j), (a, b, keeps)))
+    ranked.sort(key=lambda item: item[0])
+    out = [pair for _, pair in ranked]
+    if head:
+        out.append((head[0], None, True))
+    return out
+
+
+_CACHE: dict[tuple, tuple[OrderModel, tuple[int, ...], list[OrderMove], bool]] = {}
+_CACHE_SIZE = 64
+
+
+def plan_order(
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    *,
+    done: Iterable[int],
+    footprint: Mapping[int, Iterable[int]],
+    budget: int = 3000,
+) -> tuple[OrderModel, tuple[int, ...], list[OrderMove], bool] | None:
+    """The searched order from ``current`` (model, its state, moves, optimal in the model).
+
+    Answers are remembered for the states the order passes through while it moves
+    objects straight to their goals, so a session that follows it searches once per
+    buffer move, not once per step.
+    """
+    done = frozenset(done)
+    key = _key(room, objects, current, goal, done)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        return hit
+    model = OrderModel(room, objects, current, goal, done=done, footprint=footprint)
+    found = search_order(model, budget=budget)
+    if found is None:
+        return None
+    order, optimal = found
+    answer = (model, model.start, order, optimal)
+    _remember(key, answer)
+    loc, poses, finished = model.start, dict(current), set(done)
+    for k, move in enumerate(order):
+        if move.to_buffer:
+            break
+        i = model.index[move.object_id]
+        loc = _with(loc, i, GOAL)
+        poses[move.object_id] = goal[move.object_id]
+        finished.add(move.object_id)
+        if move.swap_with is not None and order[k - 1].object_id != move.swap_with:
+            continue  # the first half of a swap: no state to remember in between
+        rest = order[k + 1 :]
+        _remember(
+            _key(room, objects, poses, goal, frozenset(finished)), (model, loc, rest, optimal)
+        )
+    return answer
+
+
+def _key(room, objects, current, goal, done) -> tuple:
+    return (
+        id(room),
+        done,
+        tuple((oid, objects[oid], current[oid], goal[oid]) for oid in sorted(goal)),
+    )
+
+
+def _remember(key: tuple, answer) -> None:
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = answer
+
+
+def single_arm_reference(
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    start: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    *,
+    done: Iterable[int],
+    footprint: Mapping[int, Iterable[int]],
+    budget: int = 5000,
+) -> int | None:
+    """Fewest actions of one arm alone with grasp room.
+
+    The reference the footprint-only optimum (``n + |MFVS|``) understates on packed
+    tables: there an object can need a buffer because of its neighbours' fingers' room,
+    not its footprint. Exact in this module's model (buffers in free space, A* with an
+    admissible heuristic); None when A* did not finish within ``budget`` nodes (an upper
+    bound from a weighted search would flatter a plan compared with it).
+    """
+    model = OrderModel(room, objects, start, goal, done=done, footprint=footprint, swaps=False)
+    found = search_order(model, budget=budget, weights=(1.0,))
+    return len(found[0]) if found is not None else None

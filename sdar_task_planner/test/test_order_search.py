@@ -1,0 +1,93 @@
+"""The fewest-actions order search under the grasp-room model, and SDAR-T following it."""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sdar_description.cell import load_cell
+from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
+from sdar_task_planner.bounds import compute_bounds
+from sdar_task_planner.generators import generate
+from sdar_task_planner.grasp_constraints import GraspRoom
+from sdar_task_planner.order_search import GOAL, OrderModel, legal, search_order
+from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
+from sdar_task_planner.task_only import plan_task_only
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell(REPO / "config" / "cell.yaml")
+
+
+@pytest.fixture(scope="module")
+def room(cell):
+    return GraspRoom(cell)
+
+
+def _model(room, cell, objects, start, goal) -> OrderModel:
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    graph = dependency_graph(objects, start, goal, opts)
+    return OrderModel(room, objects, start, goal, done=graph.done, footprint=graph.successors)
+
+
+def _fewest_by_bfs(model: OrderModel) -> int | None:
+    """Breadth-first over every legal move (swaps as two moves), no shortcuts."""
+    start = model.start
+    seen = {start: 0}
+    queue = deque([start])
+    while queue:
+        loc = queue.popleft()
+        if all(v == GOAL for v in loc):
+            return seen[loc]
+        for move, nxt in model.moves(loc):
+            cost = seen[loc] + (2 if isinstance(move, tuple) else 1)
+            if nxt not in seen or cost < seen[nxt]:
+                seen[nxt] = cost
+                queue.append(nxt)
+    return None
+
+
+def test_a_two_cycle_is_one_swap_without_buffer(room, cell):
+    objects = {
+        0: ObjectSpec(0, Shape.BOX, (0.04, 0.04, 0.05)),
+        1: ObjectSpec(1, Shape.BOX, (0.04, 0.04, 0.05)),
+    }
+    start = {0: Pose2(-0.1, 0.0, 0.0), 1: Pose2(0.1, 0.0, 0.0)}
+    goal = {0: start[1], 1: start[0]}
+    model = _model(room, cell, objects, start, goal)
+    order, optimal = search_order(model)
+    assert optimal and [m.object_id for m in order] == [0, 1]
+    assert not any(m.to_buffer for m in order) and order[0].swap_with == 1
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    res = plan_task_only(Instance("swap", "S", objects, start, goal), cell.tabletop, options=opts)
+    assert res.success and res.actions == 2 and res.buffer_moves == 0
+    assert [s.kind for s in res.steps] == ["swap"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_search_finds_the_fewest_moves_of_exhaustive_search(room, cell, seed):
+    # Small packed tables: the A* with its eager harmless moves against plain BFS.
+    inst = generate("R", 6, seed, cell.tabletop, room=room)
+    model = _model(room, cell, inst.objects, inst.start, inst.goal)
+    found = search_order(model)
+    assert found is not None
+    order, optimal = found
+    assert optimal
+    assert legal(model, model.start, order)
+    assert len(order) == _fewest_by_bfs(model)
+
+
+@pytest.mark.parametrize("category", "RSDM")
+@pytest.mark.parametrize("n", [6, 8])
+def test_task_plans_need_no_more_actions_than_one_arm_alone(room, cell, category, n):
+    inst = generate(category, n, 0, cell.tabletop, room=room)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    res = plan_task_only(inst, cell.tabletop, options=opts, rng=np.random.default_rng(0))
+    assert res.success, res.message
+    graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
+    assert res.actions <= compute_bounds(graph).single_arm_actions
