@@ -147,6 +147,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         generator_options(case),
         room=GraspRoom(cell),
     )
+    reference = grasp_room_reference(instance, cell)
     t0 = time.perf_counter()
     result = plan_instance(
         instance,
@@ -187,6 +188,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         "actions": m["actions"],
         "action_lower_bound": m["action_lower_bound"],
         "single_arm_actions": m["single_arm_actions"],
+        "single_arm_actions_grasp_room": reference,
         "buffer_actions": m["buffer_actions"],
         "steps": m["steps"],
         "step_lower_bound": m["step_lower_bound"],
@@ -202,6 +204,27 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         # The replayed plan, written to DIR/plans/ by run_suite (not kept in the row).
         "_plan": document if replayed is not None else None,
     }
+
+
+def grasp_room_reference(instance: Any, cell: Any) -> int | None:
+    """The single-arm optimum with grasp room, None if not proven in the search budget.
+
+    See :func:`sdar_task_planner.order_search.single_arm_reference`.
+    """
+    from sdar_task_planner.grasp_constraints import GraspRoom
+    from sdar_task_planner.order_search import single_arm_reference
+    from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
+
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance)
+    graph = dependency_graph(instance.objects, instance.start, instance.goal, opts)
+    return single_arm_reference(
+        GraspRoom(cell),
+        instance.objects,
+        instance.start,
+        instance.goal,
+        done=graph.done,
+        footprint=graph.successors,
+    )
 
 
 def explain_contacts(cell: Any, replayed: dict[str, Any]) -> None:
@@ -238,6 +261,7 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "actions": 0,
         "action_lower_bound": 0,
         "single_arm_actions": 0,
+        "single_arm_actions_grasp_room": None,
         "buffer_actions": 0,
         "steps": 0,
         "step_lower_bound": 0,
@@ -470,6 +494,7 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
         if s and b and s["success"] and b["success"] and s["actions"]:
             ratios.setdefault(s["category"], []).append(b["actions"] / s["actions"])
     out["replay"] = summarise_replays(rows)
+    out["floors"] = summarise_floors([r for r in rows if r["method"] == "sdar"])
     out["actions_ratio_baseline_over_sdar"] = {
         k: {"mean": round(statistics.mean(v), 3), "min": round(min(v), 3), "cases": len(v)}
         for k, v in sorted(ratios.items())
@@ -511,6 +536,35 @@ CONTACT_LABELS = {
     "arm_object": "arm/gripper–other object",
     "held_object": "held object–not its landing spot",
 }
+
+
+def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """SDAR's plans against the single-arm optimum and the step lower bound (counts).
+
+    Two references for actions: ``n + |MFVS|`` of the footprint graph, and the
+    single-arm optimum with grasp room (higher on packed tables; see
+    :func:`grasp_room_reference`; where it was not proven the footprint one stands in).
+    Unsolved cases count against every floor.
+    """
+    if not rows:
+        return None
+    ok = [r for r in rows if r["success"]]
+
+    def grasp_ref(r: dict[str, Any]) -> int:
+        return max(r["single_arm_actions"], r.get("single_arm_actions_grasp_room") or 0)
+
+    return {
+        "cases": len(rows),
+        "solved": len(ok),
+        "actions_within_single_arm_optimum": sum(
+            r["actions"] <= r["single_arm_actions"] for r in ok
+        ),
+        "actions_within_grasp_room_optimum": sum(r["actions"] <= grasp_ref(r) for r in ok),
+        "actions_within_grasp_room_optimum_plus_10pct": sum(
+            r["actions"] <= 1.1 * grasp_ref(r) for r in ok
+        ),
+        "steps_within_lower_bound_plus_1": sum(r["steps"] <= r["step_lower_bound"] + 1 for r in ok),
+    }
 
 
 def summarise_replays(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
@@ -760,6 +814,15 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
                 f"- Execution time of {doc['methods'][m]} / SDAR: mean {v['mean']} "
                 f"({v['cases']} cases both solved)."
             )
+    f = s.get("floors")
+    if f:
+        lines.append(
+            f"- SDAR against the bounds ({f['solved']} of {f['cases']} solved): actions ≤ "
+            f"single-arm optimum n + |MFVS| on {f['actions_within_single_arm_optimum']}, ≤ the "
+            f"single-arm optimum with grasp room on {f['actions_within_grasp_room_optimum']} "
+            f"(≤ it + 10 % on {f['actions_within_grasp_room_optimum_plus_10pct']}); steps ≤ "
+            f"T_LB + 1 on {f['steps_within_lower_bound_plus_1']}."
+        )
     t = s["step_plan_time_s"]["sdar"]
     if t["median"] is not None:
         lines.append(

@@ -44,11 +44,20 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     # Two 2-cycles: the single-arm optimum buffers one object per cycle.
     assert baseline["success"] and baseline["actions"] == baseline["single_arm_actions"] == 6
     assert sdar["actions"] >= sdar["action_lower_bound"] == 4
+    # The single-arm reference with grasp room: the same 6 on this open table.
+    assert sdar["single_arm_actions_grasp_room"] == 6
+    floors = results["summary"]["floors"]
+    assert floors["cases"] == floors["solved"] == 1
+    assert floors["actions_within_single_arm_optimum"] == int(sdar["actions"] <= 6)
+    assert floors["steps_within_lower_bound_plus_1"] == int(
+        sdar["steps"] <= sdar["step_lower_bound"] + 1
+    )
     ratio = doc["summary"]["actions_ratio_baseline_over_sdar"]["D"]["mean"]
     assert ratio == round(baseline["actions"] / sdar["actions"], 3)
     report = (tmp_path / "report.md").read_text()
     assert "Execution time, SDAR vs the baseline task planner" in report
     assert "Replay in the mesh simulation" in report
+    assert "SDAR against the bounds (1 of 1 solved)" in report
     for png in (
         "success_rate",
         "actions_ratio",
