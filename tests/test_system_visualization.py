@@ -313,12 +313,18 @@ def test_a_live_run_is_recorded_to_mcap_and_reads_back(launch, client_node, cell
             objects_pub.publish(arrangement)
             if sent["k"] % 10 == 0:
                 traj_pub.publish(traj)
-            recording = any(
-                i.node_name == "recorder"
-                for i in client_node.get_subscriptions_info_by_topic("/tf_static")
+            # Count from when the recorder subscribes to every topic counted below (on a
+            # loaded run it came up on /tf_static long before /tf: 2 of 30 recorded).
+            recording = all(
+                any(
+                    i.node_name == "recorder"
+                    for i in client_node.get_subscriptions_info_by_topic(t)
+                )
+                for t in ("/tf_static", "/tf", "/joint_states", "/sdar/objects", "/sdar/markers")
             )
             if not recording:
-                sent["k"] = 0  # count from when the recorder is up
+                sent["k"] = 0
+                seen["tf"] = seen["markers"] = 0
             return seen["tf"] < 30 or sent["k"] < 60 or seen["markers"] < 2
 
         assert spin_while(client_node, running, NODE_START_TIMEOUT), seen

@@ -212,23 +212,30 @@ def _with(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:
 
 
 def search_order(
-    model: OrderModel, *, budget: int = 3000, weights: tuple[float, ...] = (1.0, 2.0, 4.0)
+    model: OrderModel,
+    *,
+    budget: int = 3000,
+    weights: tuple[float, ...] = (1.0, 2.0, 4.0),
+    start: tuple[int, ...] | None = None,
 ) -> tuple[list[OrderMove], bool] | None:
     """Fewest single-arm moves found to bring every object to its goal.
 
     A* first (the result is optimal in the model: ``(moves, True)``); when it expands
     ``budget`` nodes without an answer, weighted A* with each of ``weights[1:]`` in turn
-    (``(moves, False)``). None when every search ran out.
+    (``(moves, False)``). None when every search ran out. ``start``: another state of
+    the model to search from (default its own).
     """
     for w in weights:
-        found = _astar(model, budget, w)
+        found = _astar(model, budget, w, model.start if start is None else start)
         if found is not None:
             return found, w == 1.0
     return None
 
 
-def _astar(model: OrderModel, budget: int, weight: float) -> list[OrderMove] | None:
-    start, head = model.settle(model.start)
+def _astar(
+    model: OrderModel, budget: int, weight: float, origin: tuple[int, ...]
+) -> list[OrderMove] | None:
+    start, head = model.settle(origin)
     tie = itertools.count()
 
     def h(loc: tuple[int, ...]) -> int:
@@ -303,6 +310,8 @@ def next_steps(
     *,
     lookahead: int = 8,
     separation: float = 0.15,
+    research: int = 3,
+    research_budget: int = 500,
 ) -> list[tuple[OrderMove, OrderMove | None, bool]]:
     """The dual-arm steps that follow ``order`` from ``loc``, best first.
 
@@ -310,12 +319,15 @@ def next_steps(
     step, ``keeps`` when the rest of the order stays legal after them (the step keeps its
     action count); those first; among equals, pairs whose start and goal points stand
     ``separation`` [m] apart first (two arms reaching into one spot collide), then
-    nearer moves before later ones; last the first move alone (``b`` None).
+    nearer moves before later ones; last the first move alone (``b`` None). A pair
+    that breaks the order gets ``keeps`` anyway when a search from after it (at most
+    ``research`` of them, ``research_budget`` nodes each) finds as few actions in all.
     """
     head = order[:lookahead]
     if head and head[0].swap_with is not None:
         return [(head[0], head[1], True)]
     ranked: list[tuple[tuple[int, int], tuple[OrderMove, OrderMove | None, bool]]] = []
+    researched = 0
     for i, a in enumerate(head):
         if a.swap_with is not None:
             continue
@@ -332,6 +344,11 @@ def next_steps(
                 BUF if b.to_buffer else GOAL,
             )
             keeps = legal(model, after, rest)
+            if not keeps and researched < research:
+                # Another order may keep the count from there: search once more.
+                researched += 1
+                again = search_order(model, budget=research_budget, start=after)
+                keeps = again is not None and 2 + len(again[0]) <= len(order)
             apart = model.separation(a.object_id, b.object_id) >= separation
             ranked.append(((0 if keeps else 1, 0 if apart else 1, i + j), (a, b, keeps)))
     ranked.sort(key=lambda item: item[0])
@@ -339,6 +356,49 @@ def next_steps(
     if head:
         out.append((head[0], None, True))
     return out
+
+
+def keeps_count(
+    model: OrderModel,
+    loc: tuple[int, ...],
+    order: list[OrderMove],
+    step: Iterable[tuple[int, bool]],
+    *,
+    budget: int = 0,
+) -> bool:
+    """True when ``step`` (``(object id, to buffer)`` moves of one step) costs no action.
+
+    The step takes the place of each object's next move in ``order`` (a move straight to
+    the goal also stands in for a buffer move and the goal move after it; a buffer move
+    where the order goes to the goal stands in for nothing); it keeps the
+    count when what is left of the order is still legal after it, or, with ``budget``,
+    when a search from after it finds as few actions in all.
+    """
+    moves = list(step)
+    after = loc
+    rest = list(order)
+    for oid, to_buffer in moves:
+        k = model.index[oid]
+        if (to_buffer and loc[k] == BUF) or (not to_buffer and loc[k] == GOAL):
+            return False
+        after = _with(after, k, BUF if to_buffer else GOAL)
+        mine = [n for n, m in enumerate(rest) if m.object_id == oid]
+        if not mine or rest[mine[0]].swap_with is not None:
+            return False
+        first_to_buffer = rest[mine[0]].to_buffer
+        if to_buffer:
+            drop = mine[:1] if first_to_buffer else []  # an extra buffer move replaces none
+        else:
+            drop = mine[:2] if first_to_buffer else mine[:1]
+        rest = [m for n, m in enumerate(rest) if n not in drop]
+    if len(moves) + len(rest) > len(order):
+        return False
+    if legal(model, after, rest):
+        return True
+    if budget <= 0:
+        return False
+    again = search_order(model, budget=budget, start=after)
+    return again is not None and len(moves) + len(again[0]) <= len(order)
 
 
 _CACHE: dict[tuple, tuple[OrderModel, tuple[int, ...], list[OrderMove], bool]] = {}

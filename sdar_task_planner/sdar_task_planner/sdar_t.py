@@ -31,7 +31,7 @@ from .dependency_graph import (
     classify,
 )
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
-from .order_search import next_steps, plan_order
+from .order_search import keeps_count, next_steps, plan_order
 
 ARMS = ("left", "right")
 
@@ -409,9 +409,10 @@ def _ordered_candidates(
 ) -> list[SubTask]:
     """The candidates with the steps that follow the searched fewest-actions order first.
 
-    Ranking: pairs that keep the order's action count; the peeling order's pairs that
-    send nothing to a buffer (they cost no action either); pairs of the order that
-    change it; the order's next move alone (a step more); the rest of ``peeled``.
+    Ranking: the peeling order's candidates that cost no action beyond the order; the
+    order's pairs that keep its count; its next move alone, only when there is no such
+    pair (a step more, no action more); the order's pairs that cost actions; the rest
+    of ``peeled``.
     """
     assert options.grasp_room is not None
     found = plan_order(
@@ -445,8 +446,29 @@ def _ordered_candidates(
         else:
             kind = SubTaskKind.INDEPENDENT
         (keep if keeps else change).extend(assign_arms(kind, ta, tb, current, goal))
-    direct = [c for c in peeled if len(c.object_ids) == 2 and not c.buffers]
-    return _merge([*keep, *direct, *change, *alone], peeled, options.max_candidates)
+
+    # The peeling order's candidates that cost no action beyond the searched order come
+    # first (the peeling order pairs the arms as the paper does: fewest steps); the rest
+    # only after the order's own steps — a placement that breaks the order would be undone
+    # by a make-room move (seen: two objects placed and sent back to buffers four times on
+    # a packed table).
+    free: list[SubTask] = []
+    costly: list[SubTask] = []
+    researched = 0
+    for c in peeled:
+        step = [(t.object_id, t.to_buffer) for t in (c.left, c.right) if t.object_id is not None]
+        budget = options.order_budget // 6 if researched < 3 else 0
+        ok = keeps_count(model, loc, order, step)
+        if not ok and budget:
+            researched += 1
+            ok = keeps_count(model, loc, order, step, budget=budget)
+        (free if ok else costly).append(c)
+    if any(len(c.object_ids) == 2 for c in (*free, *keep)):
+        # A single-object step ranked among pairs that cost nothing would pre-empt
+        # SDAR-M's sequential execution of such a pair (its second pass), which costs no
+        # step either; SDAR-M adds single objects itself as its last fallback.
+        alone = []
+    return _merge([*free, *keep, *alone, *change, *costly], [], options.max_candidates)
 
 
 def _merge(first: list[SubTask], then: list[SubTask], limit: int) -> list[SubTask]:

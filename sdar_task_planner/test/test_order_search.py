@@ -10,9 +10,15 @@ import pytest
 from sdar_description.cell import load_cell
 from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
 from sdar_task_planner.bounds import compute_bounds
-from sdar_task_planner.generators import generate
+from sdar_task_planner.generators import GeneratorOptions, generate
 from sdar_task_planner.grasp_constraints import GraspRoom
-from sdar_task_planner.order_search import GOAL, OrderModel, legal, search_order
+from sdar_task_planner.order_search import (
+    GOAL,
+    OrderModel,
+    legal,
+    search_order,
+    single_arm_reference,
+)
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
 from sdar_task_planner.task_only import plan_task_only
 
@@ -91,3 +97,20 @@ def test_task_plans_need_no_more_actions_than_one_arm_alone(room, cell, category
     assert res.success, res.message
     graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
     assert res.actions <= compute_bounds(graph).single_arm_actions
+
+
+@pytest.mark.parametrize(("category", "n"), [("R", 8), ("R", 12), ("M", 12)])
+def test_packed_tables_need_no_more_actions_than_one_arm_with_grasp_room(room, cell, category, n):
+    # The densest tables the generator packs: boxed-in objects, buffers forced by the
+    # fingers' room. SDAR-T's plan stays within the single-arm optimum of that model.
+    packed = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
+    inst = generate(category, n, 0, cell.tabletop, packed, room=room)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
+    reference = single_arm_reference(
+        room, inst.objects, inst.start, inst.goal, done=graph.done, footprint=graph.successors
+    )
+    assert reference is not None and reference > compute_bounds(graph).single_arm_actions
+    res = plan_task_only(inst, cell.tabletop, options=opts, rng=np.random.default_rng(0))
+    assert res.success, res.message
+    assert res.actions <= reference
