@@ -84,6 +84,18 @@ class Bridge:
         by_name = dict(zip(self.joints.name, self.joints.position, strict=True))
         return [by_name[j] for j in LEFT]
 
+    def settled_left_q(self, timeout: float = 10.0) -> list[float]:
+        """The left arm's joints once it has stopped moving (< 0.2 mrad in 0.2 s)."""
+        end = time.monotonic() + timeout
+        q = self.left_q()
+        while time.monotonic() < end:
+            spin_while(self.node, lambda: True, 0.2)
+            again = self.left_q()
+            if max(abs(a - b) for a, b in zip(q, again, strict=True)) < 2e-4:
+                return again
+            q = again
+        raise AssertionError(f"the left arm did not come to rest within {timeout} s")
+
     def call(self, srv, name, request, attempts=2):
         return call_service(self.node, srv, name, request, attempts=attempts)
 
@@ -327,7 +339,7 @@ COMMANDS = [
 
 @pytest.mark.parametrize(("make", "log"), [c[1:] for c in COMMANDS], ids=[c[0] for c in COMMANDS])
 def test_bad_command_is_rejected_and_logged(bridge, make, log):
-    q = bridge.left_q()
+    q = bridge.settled_left_q()  # the previous case's good trajectory may still be ending
     if make is None:
         bridge.gripper.publish(Float64MultiArray(data=[math.nan]))
     else:
