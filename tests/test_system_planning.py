@@ -120,7 +120,11 @@ def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
         feedback=lambda f: feedback.append(f),
     )
     assert result.status == Rearrange.Result.SUCCEEDED, result.message
-    assert result.metrics.steps == result.metrics.step_lower_bound == 5
+    m = result.metrics
+    assert m.steps == m.step_lower_bound == 5
+    # The actions beyond SDAR-T's searched order, by reason, add up (here: none).
+    assert m.searched_actions >= 0 and len(m.added_reasons) == len(m.added_actions)
+    assert sum(m.added_actions) == m.actions - m.searched_actions
     assert result.plan_file == str(plan_file)
     assert feedback and feedback[0].feedback.objects_remaining == 9
     final = {o.id: o.pose for o in result.final_arrangement.objects}

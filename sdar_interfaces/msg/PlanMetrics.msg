@@ -14,3 +14,11 @@ float64 execution_time_s    # wall time executing through the driver shim (EXECU
 uint32 synchronous_steps
 uint32 untangled_steps
 uint32 sequential_steps
+# Actions of SDAR-T's order searched from the start table (-1: no order was searched),
+# and the actions beyond it by reason (parallel arrays; on success they add up to
+# actions - searched_actions): no_grasp_at_start, no_grasp_at_goal, no_buffer, reach,
+# no_synchronous_pair, progress, buffer_pose, order_search (may be negative), make_room,
+# progress_excused, single_arm_fallback, unattributed.
+int32 searched_actions
+string[] added_reasons
+int32[] added_actions

@@ -37,7 +37,7 @@ import statistics
 import sys
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -190,6 +190,8 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         "single_arm_actions": m["single_arm_actions"],
         "single_arm_actions_grasp_room": reference,
         "buffer_actions": m["buffer_actions"],
+        "searched_actions": m["searched_actions"],
+        "added_actions": m["added_actions"],
         "steps": m["steps"],
         "step_lower_bound": m["step_lower_bound"],
         "makespan_s": m["makespan_s"],
@@ -550,6 +552,8 @@ def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
         return None
     ok = [r for r in rows if r["success"]]
 
+    searched = [r for r in ok if r.get("searched_actions") is not None]
+
     def grasp_ref(r: dict[str, Any]) -> int:
         return max(r["single_arm_actions"], r.get("single_arm_actions_grasp_room") or 0)
 
@@ -564,7 +568,20 @@ def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
             r["actions"] <= 1.1 * grasp_ref(r) for r in ok
         ),
         "steps_within_lower_bound_plus_1": sum(r["steps"] <= r["step_lower_bound"] + 1 for r in ok),
+        # Over the solved plans whose session searched an order from the start table.
+        "searched_actions": sum(r["searched_actions"] for r in searched),
+        "actions": sum(r["actions"] for r in searched),
+        "added_actions": _summed(r["added_actions"] for r in searched),
     }
+
+
+def _summed(counts: Iterable[Mapping[str, int]]) -> dict[str, int]:
+    """Per-key sums of several counts, largest first."""
+    out: dict[str, int] = {}
+    for c in counts:
+        for k, v in c.items():
+            out[k] = out.get(k, 0) + v
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def summarise_replays(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
@@ -823,6 +840,13 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
             f"(≤ it + 10 % on {f['actions_within_grasp_room_optimum_plus_10pct']}); steps ≤ "
             f"T_LB + 1 on {f['steps_within_lower_bound_plus_1']}."
         )
+        if f.get("added_actions"):
+            why = ", ".join(f"{k} {v}" for k, v in f["added_actions"].items())
+            lines.append(
+                f"- Actions of the solved plans that searched an order: {f['actions']}, of which "
+                f"{f['actions'] - f['searched_actions']} beyond SDAR-T's order searched from "
+                f"the start table ({f['searched_actions']}); by reason: {why}."
+            )
     t = s["step_plan_time_s"]["sdar"]
     if t["median"] is not None:
         lines.append(

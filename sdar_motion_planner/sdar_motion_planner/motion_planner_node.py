@@ -174,6 +174,10 @@ class MotionPlannerNode(Node):
                     PlanMotion.Response.PLANNING_FAILED,
                     f"internal planner error: {err!r}",
                 )
+        response.passed_over = [
+            result.passed[i].value if i in result.passed else ""
+            for i in range(len(task_plan.candidates))
+        ]
         if result.status is not StepStatus.SUCCESS:
             return self._fail(response, result.status.value, result.message)
         response.status = PlanMotion.Response.SUCCESS

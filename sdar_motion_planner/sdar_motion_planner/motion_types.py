@@ -33,6 +33,16 @@ class StepStatus(enum.Enum):
     PLANNING_FAILED = 4
 
 
+class PassReason(enum.Enum):
+    """Why SDAR-M passed over a candidate (the plan metrics' ``added_actions`` reasons)."""
+
+    NO_GRASP_AT_START = "no_grasp_at_start"  # every grasp's fingers blocked at the start
+    NO_GRASP_AT_GOAL = "no_grasp_at_goal"  # every grasp free at the start is blocked at the goal
+    NO_BUFFER = "no_buffer"  # no buffer with finger room for a grasp free at the start
+    REACH = "reach"  # grasps with finger room exist, IK reaches none of them
+    NO_SYNCHRONOUS_PAIR = "no_synchronous_pair"  # each arm has options, no pair plans
+
+
 class Stage(enum.IntEnum):
     """An arm option's key configurations, in the order the arm reaches them.
 
@@ -125,6 +135,8 @@ class StepResult:
     ik_time_s: float = 0.0
     motion_time_s: float = 0.0
     plan_time_s: float = 0.0
+    # Why each candidate before the chosen one was passed over (index → reason).
+    passed: dict[int, PassReason] = field(default_factory=dict)
 
     @property
     def final_q(self) -> npt.NDArray[np.float64]:

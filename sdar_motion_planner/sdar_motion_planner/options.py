@@ -19,11 +19,20 @@ from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 from .arm_ik import arm_ik
 from .buffer_choice import BufferChoice
 from .grasps import fingers_clear
-from .motion_types import ArmOption, Idle, Stage
+from .motion_types import ArmOption, Idle, PassReason, Stage
+
+_WHY = {
+    PassReason.NO_GRASP_AT_START: "has no grasp with finger room at its start",
+    PassReason.NO_GRASP_AT_GOAL: "has no grasp free at its start that has finger room at its goal",
+    PassReason.NO_BUFFER: "has no buffer with finger room for a grasp free at its start",
+    PassReason.REACH: "unreachable (IK) with any grasp that has finger room",
+}
 
 
 class OptionSelection(BufferChoice):
     """Option generation and pair selection for one candidate sub-task."""
+
+    _arm_failure: PassReason = PassReason.REACH  # why the last _arm_options found none
 
     def _arm_options(
         self,
@@ -59,6 +68,11 @@ class OptionSelection(BufferChoice):
             )
         ]
         if not combos:
+            self._arm_failure = (
+                PassReason.NO_GRASP_AT_START
+                if not grasps
+                else (PassReason.NO_BUFFER if to_buffer else PassReason.NO_GRASP_AT_GOAL)
+            )
             return []
         lift = np.eye(4)
         lift[2, 3] = self.cell.approach_height
@@ -100,6 +114,8 @@ class OptionSelection(BufferChoice):
                     )
                 )
         out.sort(key=lambda o: o.cost)
+        if not out:
+            self._arm_failure = PassReason.REACH
         return out[: self.options.options_per_arm]
 
     def _select(
@@ -110,11 +126,12 @@ class OptionSelection(BufferChoice):
         q_start: npt.NDArray[np.float64],
         *,
         allow_sequential: bool = True,
-    ) -> tuple[list[dict[str, ArmOption]], str]:
-        """Ranked collision-checked option pairs for one candidate, or a reason.
+    ) -> tuple[list[dict[str, ArmOption]], PassReason | None, str]:
+        """Ranked collision-checked option pairs for one candidate, or why there are none.
 
         With ``allow_sequential`` a candidate without any synchronous pair may return
-        pairs that are only feasible one arm at a time.
+        pairs that are only feasible one arm at a time. Returns (pairs, None, "") or
+        ([], reason, message).
         """
         lifted = set(candidate.object_ids)
         remaining = {i: p for i, p in current.items() if i not in lifted}
@@ -148,7 +165,7 @@ class OptionSelection(BufferChoice):
                     goal_margin=self._finger_room,
                 )
                 if not targets:
-                    return [], f"no free buffer for object {oid}"
+                    return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
                 targets = self._regraspable(oid, targets, remaining, extra, goal)
             else:
                 targets = [goal[oid]]
@@ -161,7 +178,8 @@ class OptionSelection(BufferChoice):
                 arm, oid, targets, task.to_buffer, current, seeds[arm], neighbours
             )
             if not opts:
-                return [], f"object {oid} unreachable by the {arm} arm with any grasp"
+                why = self._arm_failure
+                return [], why, f"object {oid} {_WHY[why]} ({arm} arm)"
             per_arm[arm] = opts
         pairs = []
         for lo in per_arm["left"]:
@@ -192,8 +210,12 @@ class OptionSelection(BufferChoice):
                     if len(checked) >= 3:
                         break
         if not checked:
-            return [], "no collision-free pair of grasps (arm-arm or arm-object at pick/place)"
-        return checked, ""
+            return (
+                [],
+                PassReason.NO_SYNCHRONOUS_PAIR,
+                "no collision-free pair of grasps (arm-arm or arm-object at pick/place)",
+            )
+        return checked, None, ""
 
     def _key_configurations_free(
         self,

@@ -37,6 +37,7 @@ from .motion_types import (
     Idle,
     Mode,
     MotionOptions,
+    PassReason,
     Stage,
     StepResult,
     StepStatus,
@@ -51,6 +52,7 @@ __all__ = [
     "Mode",
     "MotionOptions",
     "MotionPlanner",
+    "PassReason",
     "PlannerState",
     "Stage",
     "StepResult",
@@ -142,6 +144,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             extra = self._single_arm_candidates(candidates, current, goal)
             passes.append((candidates + extra, True))
         tried: dict[int, list[dict[str, ArmOption]]] = {}  # pass-1 pairs that did not plan
+        passed: dict[int, PassReason] = {}  # why each candidate failed first
         attempts = [(i, c, seq) for cands, seq in passes for i, c in enumerate(cands)]
         for index, candidate, sequential in attempts:
             late = time.perf_counter() - t_all > self.options.together_budget
@@ -151,14 +154,16 @@ class MotionPlanner(Fallbacks, PhasePlanning):
                 pairs, modes = tried[index], (Mode.SEQUENTIAL,)
             else:
                 t0 = time.perf_counter()
-                pairs, why = self._select(
+                pairs, code, why = self._select(
                     candidate, current, goal, q_start, allow_sequential=sequential
                 )
                 ik_time += time.perf_counter() - t0
                 modes = (*together, Mode.SEQUENTIAL) if sequential else together
                 if not pairs:
+                    assert code is not None
+                    passed.setdefault(index, code)
                     if sequential or not fallbacks:
-                        reasons.append(f"candidate {index} {candidate.object_ids}: {why}")
+                        reasons.append((code, f"candidate {index} {candidate.object_ids}: {why}"))
                     continue
                 if not sequential:
                     tried[index] = pairs
@@ -170,6 +175,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
                     for arm, opt in result.options.items():
                         self.openings[arm] = opt.grasp.opening
                     result.sub_task, result.candidate_index = candidate, index
+                    result.passed = {i: r for i, r in sorted(passed.items()) if i < index}
                     result.ik_time_s, result.motion_time_s = ik_time, motion_time
                     result.plan_time_s = time.perf_counter() - t_all
                     _log.debug(
@@ -181,16 +187,20 @@ class MotionPlanner(Fallbacks, PhasePlanning):
                     )
                     return result
             motion_time += time.perf_counter() - t0
-            reasons.append(f"candidate {index} {candidate.object_ids}: motion planning failed")
+            passed.setdefault(index, PassReason.NO_SYNCHRONOUS_PAIR)
+            reasons.append(
+                (None, f"candidate {index} {candidate.object_ids}: motion planning failed")
+            )
         _log.debug("no candidate could be planned: %s", reasons)
         status = (
             StepStatus.NO_FEASIBLE_GRASP
-            if all("no collision-free" in r or "unreachable" in r for r in reasons)
+            if all(code not in (None, PassReason.NO_BUFFER) for code, _ in reasons)
             else StepStatus.PLANNING_FAILED
         )
         return StepResult(
             status,
-            "; ".join(reasons[:4]),
+            "; ".join(why for _, why in reasons[:4]),
+            passed=passed,
             ik_time_s=ik_time,
             motion_time_s=motion_time,
             plan_time_s=time.perf_counter() - t_all,

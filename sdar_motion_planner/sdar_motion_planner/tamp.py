@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 from sdar_description.cell import Cell
+from sdar_task_planner.accounting import ADDED_PROGRESS, ADDED_SINGLE_ARM, Key, candidate_key
 from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.plan_format import Move, PlanStep, plan_document
 from sdar_task_planner.sdar_t import TaskPlan, TaskPlannerOptions
 from sdar_task_planner.session import (
-    ADDED_SINGLE_ARM,
     SUCCESS,
     Accept,
     NextStep,
@@ -117,15 +117,21 @@ class SdarM:
         first refused step is returned and the session makes room.
         """
         first: tuple[StepOutcome, dict[str, float]] | None = None
+        passed: dict[Key, str] = {}  # over every try: why each candidate was passed over
         while True:
             openings = dict(self.planner.openings)  # a planned step sets them
             outcome = self._plan_once(task_plan, current, goal, q)
+            for key, why in outcome.passed.items():
+                passed.setdefault(key, why)
+            outcome.passed = passed
             if outcome.ok and accept(outcome) is None:
                 return outcome
             if outcome.ok and first is None:
                 first = outcome, dict(self.planner.openings)
             self.planner.openings = openings
             at = outcome.payload.candidate_index if outcome.ok else len(task_plan.candidates)
+            if at < len(task_plan.candidates):
+                passed.setdefault(candidate_key(task_plan.candidates[at]), ADDED_PROGRESS)
             rest = task_plan.candidates[:at] + task_plan.candidates[at + 1 :]
             if at >= len(task_plan.candidates) or not rest:
                 if first is None:
@@ -142,12 +148,17 @@ class SdarM:
         q: list[float],
     ) -> StepOutcome:
         result = self.planner.plan_step(task_plan, current, goal, np.asarray(q, dtype=float))
+        cands = task_plan.candidates
+        passed = {
+            candidate_key(cands[i]): why.value for i, why in result.passed.items() if i < len(cands)
+        }
         if result.status is not StepStatus.SUCCESS:
             return StepOutcome(
                 result.status.name,
                 result.message,
                 ik_time_s=result.ik_time_s,
                 motion_time_s=result.motion_time_s,
+                passed=passed,
             )
         # Candidates past SDAR-T's are SDAR-M's single-object fallbacks.
         added = ADDED_SINGLE_ARM if result.candidate_index >= len(task_plan.candidates) else None
@@ -158,6 +169,7 @@ class SdarM:
             ik_time_s=result.ik_time_s,
             motion_time_s=result.motion_time_s,
             added=added,
+            passed=passed,
             payload=result,
         )
 

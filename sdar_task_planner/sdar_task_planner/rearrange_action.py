@@ -29,6 +29,7 @@ from sdar_interfaces.action import ExecuteDualArmMotion, Rearrange
 from sdar_interfaces.msg import ArmState, Arrangement
 from sdar_interfaces.srv import PlanMotion
 
+from .accounting import ADDED_SINGLE_ARM, candidate_key
 from .arrangement import Shape
 from .atomic_io import check_writable
 from .conversions import (
@@ -44,7 +45,6 @@ from .plan_format import plan_document, write_plan
 from .rearrange_records import step_from_motion
 from .sdar_t import TaskPlannerOptions
 from .session import (
-    ADDED_SINGLE_ARM,
     SUCCESS,
     PlanOnlyWorld,
     RearrangeSession,
@@ -439,6 +439,10 @@ class RearrangeAction:
         result_metrics.synchronous_steps = metrics["modes"].get("synchronous", 0)
         result_metrics.untangled_steps = metrics["modes"].get("untangled", 0)
         result_metrics.sequential_steps = metrics["modes"].get("sequential", 0)
+        searched = metrics["searched_actions"]
+        result_metrics.searched_actions = -1 if searched is None else int(searched)
+        result_metrics.added_reasons = list(metrics["added_actions"])
+        result_metrics.added_actions = [int(v) for v in metrics["added_actions"].values()]
         return self._result(
             goal_handle,
             status,
@@ -486,12 +490,18 @@ class _PlanMotionService:
                 f"/sdar/plan_motion did not answer within {self.action.service_timeout:.0f} s, "
                 "twice (is motion_planner_node running?)",
             )
+        passed = {
+            candidate_key(c): why
+            for c, why in zip(task_plan.candidates, response.passed_over, strict=False)
+            if why
+        }
         if response.status != PlanMotion.Response.SUCCESS:
             return StepOutcome(
                 "PLANNING_FAILED",
                 response.message,
                 ik_time_s=response.ik_time_s,
                 motion_time_s=response.motion_time_s,
+                passed=passed,
             )
         step = step_from_motion(self.index, response.motion, response.plan_time_s)
         moved = {m.object_id for m in step.moves}
@@ -503,6 +513,7 @@ class _PlanMotionService:
             ik_time_s=response.ik_time_s,
             motion_time_s=response.motion_time_s,
             added=None if planned else ADDED_SINGLE_ARM,
+            passed=passed,
             payload=response,
         )
 

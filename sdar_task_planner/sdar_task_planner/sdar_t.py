@@ -160,6 +160,10 @@ class TaskPlan:
     graph: DependencyGraph | None = None
     structure: GraphStructure | None = None
     grasp_analysis: GraspAnalysis | None = None
+    # With the order search: the searched order's actions from this table, and how many
+    # leading candidates keep that count (the steps that follow it).
+    searched_actions: int | None = None
+    keeping: int = 0
 
     @property
     def done(self) -> bool:
@@ -282,10 +286,13 @@ def plan_next_step(
     planning = dataclasses.replace(graph, successors=graph.all_successors())
     structure = classify(planning)
     candidates = _candidates(planning, structure, current, goal, options)
+    searched, keeping = None, 0
     if analysis is not None:
         candidates = _grasp_room_candidates(candidates, analysis, planning, current, goal, options)
         if options.order_search and not off_table:
-            candidates = _ordered_candidates(objects, current, goal, footprint, options, candidates)
+            candidates, searched, keeping = _ordered_candidates(
+                objects, current, goal, footprint, options, candidates
+            )
     need_buffer = any(c.buffers for c in candidates)
     grip = GripperAction.CLOSE if candidates else GripperAction.NONE
     return TaskPlan(
@@ -296,6 +303,8 @@ def plan_next_step(
         graph=graph,
         structure=structure,
         grasp_analysis=analysis,
+        searched_actions=searched,
+        keeping=keeping,
     )
 
 
@@ -406,13 +415,14 @@ def _ordered_candidates(
     footprint: DependencyGraph,
     options: TaskPlannerOptions,
     peeled: list[SubTask],
-) -> list[SubTask]:
+) -> tuple[list[SubTask], int | None, int]:
     """The candidates with the steps that follow the searched fewest-actions order first.
 
     Ranking: the peeling order's candidates that cost no action beyond the order; the
     order's pairs that keep its count; its next move alone, only when there is no such
     pair (a step more, no action more); the order's pairs that cost actions; the rest
-    of ``peeled``.
+    of ``peeled``. Returns the candidates, the order's actions (None: no order found)
+    and how many leading candidates keep that count.
     """
     assert options.grasp_room is not None
     found = plan_order(
@@ -425,7 +435,7 @@ def _ordered_candidates(
         budget=options.order_budget,
     )
     if found is None:
-        return peeled
+        return peeled, None, 0
     model, loc, order, _ = found
     succ = footprint.successors
     keep: list[SubTask] = []
@@ -468,7 +478,9 @@ def _ordered_candidates(
         # SDAR-M's sequential execution of such a pair (its second pass), which costs no
         # step either; SDAR-M adds single objects itself as its last fallback.
         alone = []
-    return _merge([*free, *keep, *alone, *change, *costly], [], options.max_candidates)
+    keeping = _merge([*free, *keep, *alone], [], options.max_candidates)
+    out = _merge([*keeping, *change, *costly], [], options.max_candidates)
+    return out, len(order), len(keeping)
 
 
 def _merge(first: list[SubTask], then: list[SubTask], limit: int) -> list[SubTask]:

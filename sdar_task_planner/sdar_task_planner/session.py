@@ -31,6 +31,14 @@ from collections.abc import Callable, Coroutine, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from .accounting import (
+    ADDED_EXCUSED,
+    ADDED_MAKE_ROOM,
+    ADDED_PROGRESS,
+    ActionLedger,
+    Key,
+    moves_key,
+)
 from .arrangement import Instance, ObjectSpec, Pose2
 from .bounds import PlanBounds, compute_bounds
 from .feasibility import InfeasibleError
@@ -49,13 +57,8 @@ from .sdar_t import (
 _log = logging.getLogger(__name__)
 
 SUCCESS = "SUCCESS"
-# Why the motion layer moved an object SDAR-T's candidates did not ask for (metrics).
 # Motion-layer failures after which the session tries a make-room move first.
 _RESCUED = ("NO_FEASIBLE_GRASP", "PLANNING_FAILED")
-ADDED_MAKE_ROOM = "make_room"  # the neighbour whose removal frees a grasp
-ADDED_SINGLE_ARM = "single_arm_fallback"  # no pair could be planned: one object alone
-ADDED_RELAY = "relay"  # no arm reaches start and goal: put down half-way
-ADDED_EXCUSED = "progress_excused"  # a buffer → buffer move let through once
 
 
 @dataclass(slots=True)
@@ -70,6 +73,8 @@ class StepOutcome:
         final_q: the 12 joint positions [rad] the step ends in.
         ik_time_s / motion_time_s: planning time spent in IK and in motion planning.
         added: why the step moves objects beyond SDAR-T's plan (``ADDED_*``), if it does.
+        passed: why the motion layer passed over candidates (their
+            :func:`~.accounting.candidate_key` → one of ``PASS_REASONS``).
         payload: the motion layer's own form of the step, for the world to execute.
     """
 
@@ -80,6 +85,7 @@ class StepOutcome:
     ik_time_s: float = 0.0
     motion_time_s: float = 0.0
     added: str | None = None
+    passed: dict[Key, str] = field(default_factory=dict)
     payload: Any = None
 
     @property
@@ -220,7 +226,7 @@ def sdar_t_next_step(
 class _Tally:
     refusals: int = 0
     excused: set[int] = field(default_factory=set)
-    added: dict[str, int] = field(default_factory=dict)
+    ledger: ActionLedger = field(default_factory=ActionLedger)
     planning_s: float = 0.0
     ik_s: float = 0.0
     motion_s: float = 0.0
@@ -308,6 +314,7 @@ class RearrangeSession:
             q = list(measured)
             t_plan = time.perf_counter()
             task_plan = self.next_step(objects, current, goal, options)
+            tally.ledger.plan(task_plan, first=index == 0)
             if index == 0 and task_plan.graph is not None:
                 tally.grasp = {
                     "edges": [list(e) for e in task_plan.graph.grasp_edges()],
@@ -330,7 +337,7 @@ class RearrangeSession:
                 # move a neighbour of the stuck objects out of the way instead.
                 stuck = sorted({i for c in task_plan.candidates for i in c.object_ids})
                 rescue = await self._plan_rescue(
-                    task_plan, current, q, stuck, refusal, tally, index
+                    task_plan, current, q, stuck, refusal, tally, index, outcome.passed
                 )
                 if rescue is not None:
                     outcome = rescue
@@ -353,10 +360,13 @@ class RearrangeSession:
             elapsed = time.perf_counter() - t_plan
             tally.planning_s += elapsed
             times.append(outcome.step.plan_time_s)
-            if outcome.added is not None:
-                n = len(outcome.step.moves)
-                tally.added[outcome.added] = tally.added.get(outcome.added, 0) + n
             step = outcome.step
+            tally.ledger.step(
+                task_plan,
+                [(m.object_id, m.to_buffer) for m in step.moves],
+                outcome.added,
+                outcome.passed,
+            )
             step.index = index
             failure = await self.world.execute(outcome, index)
             steps.append(step)
@@ -398,8 +408,13 @@ class RearrangeSession:
         accept: Accept,
         tally: _Tally,
         index: int,
+        passed: dict[Key, str],
     ) -> StepOutcome | None:
-        """A planned, accepted move of a neighbour that frees a grasp of ``stuck``, or None."""
+        """A planned, accepted move of a neighbour that frees a grasp of ``stuck``, or None.
+
+        ``passed``: why the motion layer passed over the step's own candidates (the
+        make-room move's reason in the metrics).
+        """
         room = self.options.grasp_room
         assert room is not None
         rescue = make_room_candidates(
@@ -423,7 +438,7 @@ class RearrangeSession:
         )
         if not alt.ok or accept(alt) is not None:
             return None
-        alt.added = ADDED_MAKE_ROOM
+        alt.added, alt.passed = ADDED_MAKE_ROOM, passed
         return alt
 
     async def _make_room(
@@ -444,7 +459,9 @@ class RearrangeSession:
         tally.refusals += 1
         assert outcome.step is not None
         stuck = [m.object_id for m in outcome.step.moves]
-        alt = await self._plan_rescue(task_plan, current, q, stuck, accept, tally, index)
+        refused = moves_key((m.object_id, m.to_buffer) for m in outcome.step.moves)
+        passed = {**outcome.passed, refused: outcome.passed.get(refused, ADDED_PROGRESS)}
+        alt = await self._plan_rescue(task_plan, current, q, stuck, accept, tally, index, passed)
         if alt is not None:
             return alt, None
         if "already had" in why or any(o in tally.excused for o in stuck):
@@ -472,9 +489,10 @@ def plan_metrics(
     """The plan metrics of ``sdar-plan/1``, the same for every caller.
 
     ``plan_time_s`` is task and motion planning wall time (execution and observation
-    excluded); ``wall_time_s`` is the whole session; ``added_actions`` counts, by
-    reason, the actions the motion layer or the progress rules added beyond SDAR-T's
-    candidates.
+    excluded); ``wall_time_s`` is the whole session; ``searched_actions`` is the
+    actions of SDAR-T's order searched from the start table and ``added_actions`` the
+    actions beyond it by reason (:mod:`.accounting`; they add up to ``actions -
+    searched_actions`` on success).
     """
     modes: dict[str, int] = {}
     for s in steps:
@@ -485,7 +503,8 @@ def plan_metrics(
         "single_arm_actions": bounds.single_arm_actions,
         "single_arm_actions_exact": bounds.mfvs_exact,
         "buffer_actions": sum(m.to_buffer for s in steps for m in s.moves),
-        "added_actions": dict(sorted(tally.added.items())),
+        "searched_actions": tally.ledger.searched,
+        "added_actions": dict(sorted(tally.ledger.added.items())),
         "steps": len(steps),
         "step_lower_bound": bounds.step_lower_bound,
         "makespan_s": round(

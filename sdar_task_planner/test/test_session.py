@@ -27,6 +27,7 @@ METRICS = {
     "single_arm_actions",
     "single_arm_actions_exact",
     "buffer_actions",
+    "searched_actions",
     "added_actions",
     "steps",
     "step_lower_bound",
@@ -87,6 +88,9 @@ def test_a_session_reaches_the_goal_and_reports_every_metric(cell, options):
     assert m["buffer_actions"] == sum(mv.to_buffer for s in result.steps for mv in s.moves)
     assert 0.0 <= m["plan_time_s"] <= m["wall_time_s"]
     assert [s.index for s in result.steps] == list(range(len(result.steps)))
+    # Every action beyond the order searched at the start is charged to a reason.
+    assert m["searched_actions"] is not None
+    assert sum(m["added_actions"].values()) == m["actions"] - m["searched_actions"]
 
 
 def test_task_only_planning_is_the_session(cell, options):
@@ -188,6 +192,8 @@ def test_a_stuck_step_moves_a_neighbour_out_of_the_way_first(cell, options):
     assert result.success, result.message
     moved = [[m.object_id for m in s.moves] for s in result.steps]
     assert moved[0] == [1]  # the neighbour first, as a make-room move
-    assert result.metrics["added_actions"].get("make_room") == 1
+    # It went straight to its goal: no action beyond the order (2 actions, none added).
+    m = result.metrics
+    assert m["actions"] == m["searched_actions"] == 2 and m["added_actions"] == {}
     for oid, pose in result.final.items():
         assert pose.close_to(goal[oid], position_tol=1e-9, angle_tol=1e-9)
