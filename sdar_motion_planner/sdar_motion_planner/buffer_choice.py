@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from sdar_task_planner.accounting import candidate_key
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
+from sdar_task_planner.order_search import buffer_keeps_order
+from sdar_task_planner.sdar_t import SubTask
 
 from .grasps import fingers_clear, grasp_room
 from .scene_state import PlannerState
@@ -48,7 +51,8 @@ class BufferChoice(PlannerState):
         goals) could only go from buffer to buffer. Buffers where some grasp that is
         free at the goal is also free are kept; when there is none, all are. Those in
         fewest other objects' grasp room come first, nearest first among equals (the task
-        planner's order search counts on a buffer being out of everybody's way).
+        planner's order search counts on a buffer being out of everybody's way); all of
+        them, sorted.
         """
         spec = self.objects[oid]
         at_goals = {j: p for j, p in goal.items() if j != oid}
@@ -72,7 +76,6 @@ class BufferChoice(PlannerState):
                 for g in for_goal
             )
 
-        count = self.options.buffer_candidates
         good = [t for t in targets if regraspable(t)] if for_goal else []
         good = good or list(targets)
         table = {**remaining, **{other.id: pose for other, pose in extra}}
@@ -86,4 +89,29 @@ class BufferChoice(PlannerState):
                 room, self.objects, oid, p, table=table, goal=goal, done=done
             )
         )
-        return good[:count]
+        return good
+
+    def _keeping_order(self, candidate: SubTask, oid: int, targets: list[Pose2]) -> list[Pose2]:
+        """The ``targets`` with which the step keeps the searched order's action count.
+
+        The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
+        that takes the last free grasp of an object the order moves later, or boxes the
+        buffered object in, costs actions (``buffer_pose`` in the metrics). All of
+        ``targets`` when none keeps the count, or when the candidate does not follow the
+        order anyway. At most ``buffer_candidates``.
+        """
+        count = self.options.buffer_candidates
+        if self.order is None or candidate_key(candidate) not in self.keeping:
+            return targets[:count]
+        step = [
+            (t.object_id, t.to_buffer)
+            for t in (candidate.left, candidate.right)
+            if t.object_id is not None
+        ]
+        room = grasp_room(self.cell)
+        keep = [
+            p
+            for p in targets[: 2 * count]
+            if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
+        ]
+        return (keep or targets)[:count]

@@ -167,6 +167,7 @@ class OptionSelection(BufferChoice):
                 if not targets:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
                 targets = self._regraspable(oid, targets, remaining, extra, goal)
+                targets = self._keeping_order(candidate, oid, targets)
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))

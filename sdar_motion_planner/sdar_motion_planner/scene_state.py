@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
+from sdar_task_planner.order_search import OrderState
 from sdar_task_planner.sdar_t import ARMS
 
 from .collision import CollisionScene
@@ -32,6 +33,8 @@ class PlannerState:
         scene: collision scene, set per check by :meth:`_scene_state`.
         lower, upper: joint bounds (12,) [rad] for path planning.
         openings: finger opening [m] each gripper was last left at.
+        order: the task plan's searched order for the step being planned (or None) and
+            ``keeping``: the candidates that follow it (their keys).
     """
 
     cell: Cell
@@ -44,6 +47,8 @@ class PlannerState:
     openings: dict[str, float]
     _finger_room: float
     _grasps: dict[int, list[Grasp]]
+    order: OrderState | None = None
+    keeping: frozenset[tuple[tuple[int, bool], ...]] = frozenset()
 
     def _scene_state(
         self,

@@ -25,8 +25,9 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 from sdar_description.cell import Cell
+from sdar_task_planner.accounting import candidate_key
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
-from sdar_task_planner.sdar_t import ARMS, TaskPlan
+from sdar_task_planner.sdar_t import ARMS, SubTask, TaskPlan
 
 from .collision import CollisionScene
 from .fallbacks import Fallbacks
@@ -96,6 +97,35 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         # Finger opening [m] each gripper was last left at (fully open at start-up).
         self.openings = {arm: cell.gripper.max_opening for arm in ARMS}
 
+    def _attempts(
+        self, task_plan: TaskPlan, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]
+    ) -> list[tuple[int, SubTask, bool]]:
+        """The order candidates are tried in: ``(index, candidate, sequential allowed)``.
+
+        First the candidates that keep the searched order's action count
+        (``task_plan.keeping``): their pairs synchronously (ARMUNTANGLE allowed), then
+        one arm after the other, then their single objects — a step more costs no
+        action. Then the rest: synchronous over every one within ``together_budget``,
+        and only then the fallbacks (sequential pairs, swaps placed one arm after the
+        other, single-object steps) — they cost execution time, another candidate often
+        does not.
+        """
+        candidates = list(task_plan.candidates)
+        fallbacks = self.options.allow_fallbacks
+        keeping = range(min(task_plan.keeping, len(candidates)))
+        pairs = [i for i in keeping if len(candidates[i].object_ids) == 2]
+        singles = [i for i in keeping if len(candidates[i].object_ids) != 2]
+        order = [(i, False) for i in pairs]
+        if fallbacks:
+            order += [(i, True) for i in pairs]
+        order += [(i, fallbacks) for i in singles]
+        rest = range(len(keeping), len(candidates))
+        order += [(i, False) for i in rest]
+        if fallbacks:
+            candidates += self._single_arm_candidates(candidates, current, goal)
+            order += [(i, True) for i in range(len(keeping), len(candidates))]
+        return [(i, candidates[i], seq) for i, seq in order]
+
     # -- entry point ------------------------------------------------------------------------
     def plan_step(
         self,
@@ -124,6 +154,10 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             return StepResult(StepStatus.INVALID_REQUEST, f"unknown object id(s) {unknown}")
         if not task_plan.candidates:
             return StepResult(StepStatus.INVALID_REQUEST, "the task plan has no candidates")
+        self.order = task_plan.order
+        self.keeping = frozenset(
+            candidate_key(c) for c in task_plan.candidates[: task_plan.keeping]
+        )
         self._scene_state(current, openings=self.openings)
         if self.scene.in_collision(q_start):
             pairs = self.scene.colliding_pairs(q_start)
@@ -132,20 +166,11 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             )
         ik_time = motion_time = 0.0
         reasons = []
-        candidates = list(task_plan.candidates)
-        # Pass 1 looks for synchronous motion (ARMUNTANGLE allowed) over every candidate,
-        # within together_budget; only then does pass 2 let them fall back to one arm at a
-        # time (sequential pairs, swaps placed one arm after the other) and to single-object
-        # steps — the fallbacks cost execution time, another candidate often does not.
         fallbacks = self.options.allow_fallbacks
         together = (Mode.SYNCHRONOUS, Mode.UNTANGLED) if fallbacks else (Mode.SYNCHRONOUS,)
-        passes = [(candidates, False)]
-        if fallbacks:
-            extra = self._single_arm_candidates(candidates, current, goal)
-            passes.append((candidates + extra, True))
         tried: dict[int, list[dict[str, ArmOption]]] = {}  # pass-1 pairs that did not plan
         passed: dict[int, PassReason] = {}  # why each candidate failed first
-        attempts = [(i, c, seq) for cands, seq in passes for i, c in enumerate(cands)]
+        attempts = self._attempts(task_plan, current, goal)
         for index, candidate, sequential in attempts:
             late = time.perf_counter() - t_all > self.options.together_budget
             if not sequential and tried and fallbacks and late:

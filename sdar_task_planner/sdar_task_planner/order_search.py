@@ -27,6 +27,7 @@ budget overrun the search returns None and SDAR-T keeps its own ranking.
 
 from __future__ import annotations
 
+import copy
 import heapq
 import itertools
 import math
@@ -78,7 +79,8 @@ class OrderModel:
         ]
         self.poses = poses = [(current[oid], goal[oid]) for oid in self.ids]
         # masks[k][where] = [(m, where_m, mask)]: object m at pose where_m blocks k's grasps.
-        self.masks: list[tuple[list[tuple[int, int, int]], list[tuple[int, int, int]]]] = []
+        # masks[k][BUF]: stays empty unless :meth:`placed` gives k a buffer pose.
+        self.masks: list[tuple[list[tuple[int, int, int]], ...]] = []
         for k, oid in enumerate(self.ids):
             spec = objects[oid]
             reach = room.reach(spec)
@@ -100,7 +102,7 @@ class OrderModel:
                         mask = room.blocked(spec, p, other, q, close=True)
                         if mask:
                             per[where].append((m, where_m, mask))
-            self.masks.append((per[0], per[1]))
+            self.masks.append((per[0], per[1], []))
         self.swaps = [
             (k, m)
             for k in range(n)
@@ -132,7 +134,7 @@ class OrderModel:
         if not self.footprint_free(k, place):
             return 0
         at_goal = self.free(k, GOAL, place)
-        return at_goal & self.free(k, CUR, pick) if pick[k] == CUR else at_goal
+        return at_goal & self.free(k, pick[k], pick) if pick[k] != GOAL else at_goal
 
     def harms(self, k: int, loc: tuple[int, ...]) -> bool:
         """True when k at its goal blocks a grasp another object still needs.
@@ -141,9 +143,47 @@ class OrderModel:
         until the object is at its goal.
         """
         return any(
-            (where == CUR and loc[m] == CUR) or (where == GOAL and loc[m] != GOAL)
+            (where == CUR and loc[m] == CUR)
+            or (where == GOAL and loc[m] != GOAL)
+            or (where == BUF and loc[m] == BUF)
             for m, where in self.blocks_at_goal[k]
         )
+
+    def placed(
+        self, room: GraspRoom, objects: Mapping[int, ObjectSpec], oid: int, pose: Pose2
+    ) -> OrderModel:
+        """The model with ``oid``'s buffer at ``pose`` instead of in free space.
+
+        While ``oid`` is in its buffer it blocks the grasps it reaches into there, and it
+        can be taken out only with a grasp its neighbours leave free (the check of a
+        buffer the motion layer found against the order, :func:`buffer_keeps_order`).
+        """
+        out = copy.copy(self)
+        k = self.index[oid]
+        spec = objects[oid]
+        out.masks = [tuple(list(per) for per in m) for m in self.masks]
+        out.blocks_at_goal = [list(b) for b in self.blocks_at_goal]
+        reach = room.reach(spec)
+        for m, other_id in enumerate(self.ids):
+            if m == k:
+                continue
+            other = objects[other_id]
+            for where_m in (CUR, GOAL):
+                if where_m == CUR and self.start[m] == GOAL:
+                    continue
+                q = self.poses[m][where_m]
+                d = math.hypot(q.x - pose.x, q.y - pose.y)
+                if d <= room.reach(other) + spec.radius_xy:
+                    mask = room.blocked(other, q, spec, pose, close=True)
+                    if mask:
+                        out.masks[m][where_m].append((k, BUF, mask))
+                if d <= reach + other.radius_xy:
+                    mask = room.blocked(spec, pose, other, q, close=True)
+                    if mask:
+                        out.masks[k][BUF].append((m, where_m, mask))
+                        if where_m == GOAL:
+                            out.blocks_at_goal[m].append((k, BUF))
+        return out
 
     def moves(
         self, loc: tuple[int, ...]
@@ -375,16 +415,35 @@ def keeps_count(
     when a search from after it finds as few actions in all.
     """
     moves = list(step)
+    stepped = _after_step(model, loc, order, moves)
+    if stepped is None:
+        return False
+    after, rest = stepped
+    if legal(model, after, rest):
+        return True
+    if budget <= 0:
+        return False
+    again = search_order(model, budget=budget, start=after)
+    return again is not None and len(moves) + len(again[0]) <= len(order)
+
+
+def _after_step(
+    model: OrderModel,
+    loc: tuple[int, ...],
+    order: list[OrderMove],
+    moves: list[tuple[int, bool]],
+) -> tuple[tuple[int, ...], list[OrderMove]] | None:
+    """The state after ``moves`` and what is left of ``order``; None when they cost actions."""
     after = loc
     rest = list(order)
     for oid, to_buffer in moves:
         k = model.index[oid]
         if (to_buffer and loc[k] == BUF) or (not to_buffer and loc[k] == GOAL):
-            return False
+            return None
         after = _with(after, k, BUF if to_buffer else GOAL)
         mine = [n for n, m in enumerate(rest) if m.object_id == oid]
         if not mine or rest[mine[0]].swap_with is not None:
-            return False
+            return None
         first_to_buffer = rest[mine[0]].to_buffer
         if to_buffer:
             drop = mine[:1] if first_to_buffer else []  # an extra buffer move replaces none
@@ -392,13 +451,38 @@ def keeps_count(
             drop = mine[:2] if first_to_buffer else mine[:1]
         rest = [m for n, m in enumerate(rest) if n not in drop]
     if len(moves) + len(rest) > len(order):
+        return None
+    return after, rest
+
+
+def buffer_keeps_order(
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    order: OrderState,
+    step: Iterable[tuple[int, bool]],
+    oid: int,
+    pose: Pose2,
+) -> bool:
+    """True when ``step`` with ``oid``'s buffer at ``pose`` keeps ``order``'s action count.
+
+    The order counts on a buffer being free space; a real buffer pose can take the last
+    free grasp of an object the order moves later, or leave ``oid`` itself boxed in.
+    """
+    model, loc, moves = order.model, order.loc, order.moves
+    stepped = _after_step(model, loc, moves, list(step))
+    if stepped is None:
         return False
-    if legal(model, after, rest):
-        return True
-    if budget <= 0:
-        return False
-    again = search_order(model, budget=budget, start=after)
-    return again is not None and len(moves) + len(again[0]) <= len(order)
+    after, rest = stepped
+    return legal(model.placed(room, objects, oid, pose), after, rest)
+
+
+@dataclass(frozen=True, slots=True)
+class OrderState:
+    """A searched order from one table: its model, the table's state in it, the moves."""
+
+    model: OrderModel
+    loc: tuple[int, ...]
+    moves: list[OrderMove]
 
 
 _CACHE: dict[tuple, tuple[OrderModel, tuple[int, ...], list[OrderMove], bool]] = {}

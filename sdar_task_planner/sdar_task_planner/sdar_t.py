@@ -31,7 +31,15 @@ from .dependency_graph import (
     classify,
 )
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
-from .order_search import keeps_count, next_steps, plan_order
+from .order_search import (
+    OrderModel,
+    OrderMove,
+    OrderState,
+    keeps_count,
+    legal,
+    next_steps,
+    plan_order,
+)
 
 ARMS = ("left", "right")
 
@@ -160,10 +168,11 @@ class TaskPlan:
     graph: DependencyGraph | None = None
     structure: GraphStructure | None = None
     grasp_analysis: GraspAnalysis | None = None
-    # With the order search: the searched order's actions from this table, and how many
-    # leading candidates keep that count (the steps that follow it).
+    # With the order search: the searched order's actions from this table, how many
+    # leading candidates keep that count (the steps that follow it), and the order.
     searched_actions: int | None = None
     keeping: int = 0
+    order: OrderState | None = field(default=None, compare=False, repr=False)
 
     @property
     def done(self) -> bool:
@@ -286,11 +295,11 @@ def plan_next_step(
     planning = dataclasses.replace(graph, successors=graph.all_successors())
     structure = classify(planning)
     candidates = _candidates(planning, structure, current, goal, options)
-    searched, keeping = None, 0
+    order, keeping = None, 0
     if analysis is not None:
         candidates = _grasp_room_candidates(candidates, analysis, planning, current, goal, options)
         if options.order_search and not off_table:
-            candidates, searched, keeping = _ordered_candidates(
+            candidates, order, keeping = _ordered_candidates(
                 objects, current, goal, footprint, options, candidates
             )
     need_buffer = any(c.buffers for c in candidates)
@@ -303,8 +312,9 @@ def plan_next_step(
         graph=graph,
         structure=structure,
         grasp_analysis=analysis,
-        searched_actions=searched,
+        searched_actions=None if order is None else len(order.moves),
         keeping=keeping,
+        order=order,
     )
 
 
@@ -326,6 +336,40 @@ def dependency_graph(
         angle_tol=options.angle_tol,
         off_table=off_table,
     )
+
+
+def order_from_moves(
+    objects: Mapping[int, ObjectSpec],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    moves: list[OrderMove],
+    options: TaskPlannerOptions,
+) -> OrderState:
+    """The searched order's state rebuilt from its moves (a task plan that came over ROS).
+
+    The objects the order does not move are the finished ones, as SDAR-T saw them.
+
+    Raises:
+        ValueError: no grasp-room model, a move names an object not on the table, or the
+            moves cannot be done one after the other from ``current`` in the model.
+    """
+    if options.grasp_room is None:
+        raise ValueError("the order needs the grasp-room model (options.grasp_room)")
+    unknown = sorted({m.object_id for m in moves} - set(goal))
+    if unknown:
+        raise ValueError(f"the order moves unknown object(s) {unknown}")
+    moved = {m.object_id for m in moves}
+    done = frozenset(goal) - moved
+    graph = dependency_graph(objects, current, goal, options)
+    model = OrderModel(
+        options.grasp_room, objects, current, goal, done=done, footprint=graph.successors
+    )
+    if not legal(model, model.start, moves):
+        raise ValueError(
+            "the order's moves cannot be done one after the other from the current table "
+            f"({len(moves)} moves: {[(m.object_id, m.to_buffer) for m in moves]})"
+        )
+    return OrderState(model, model.start, list(moves))
 
 
 def with_grasp_room(graph: DependencyGraph, analysis: GraspAnalysis) -> DependencyGraph:
@@ -415,14 +459,14 @@ def _ordered_candidates(
     footprint: DependencyGraph,
     options: TaskPlannerOptions,
     peeled: list[SubTask],
-) -> tuple[list[SubTask], int | None, int]:
+) -> tuple[list[SubTask], OrderState | None, int]:
     """The candidates with the steps that follow the searched fewest-actions order first.
 
     Ranking: the peeling order's candidates that cost no action beyond the order; the
     order's pairs that keep its count; its next move alone, only when there is no such
     pair (a step more, no action more); the order's pairs that cost actions; the rest
-    of ``peeled``. Returns the candidates, the order's actions (None: no order found)
-    and how many leading candidates keep that count.
+    of ``peeled``. Returns the candidates, the order (None: none found) and how many
+    leading candidates keep its action count.
     """
     assert options.grasp_room is not None
     found = plan_order(
@@ -473,14 +517,12 @@ def _ordered_candidates(
             researched += 1
             ok = keeps_count(model, loc, order, step, budget=budget)
         (free if ok else costly).append(c)
-    if any(len(c.object_ids) == 2 for c in (*free, *keep)):
-        # A single-object step ranked among pairs that cost nothing would pre-empt
-        # SDAR-M's sequential execution of such a pair (its second pass), which costs no
-        # step either; SDAR-M adds single objects itself as its last fallback.
-        alone = []
+    # The order's next move alone comes last among the steps that keep the count: SDAR-M
+    # tries the pairs before it, synchronously and then one arm after the other (a
+    # sequential pair costs no step; a single object does).
     keeping = _merge([*free, *keep, *alone], [], options.max_candidates)
     out = _merge([*keeping, *change, *costly], [], options.max_candidates)
-    return out, len(order), len(keeping)
+    return out, OrderState(model, loc, order), len(keeping)
 
 
 def _merge(first: list[SubTask], then: list[SubTask], limit: int) -> list[SubTask]:

@@ -15,11 +15,13 @@ from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.order_search import (
     GOAL,
     OrderModel,
+    OrderMove,
+    buffer_keeps_order,
     legal,
     search_order,
     single_arm_reference,
 )
-from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
+from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order_from_moves
 from sdar_task_planner.task_only import plan_task_only
 
 REPO = Path(__file__).resolve().parents[2]
@@ -114,3 +116,49 @@ def test_packed_tables_need_no_more_actions_than_one_arm_with_grasp_room(room, c
     res = plan_task_only(inst, cell.tabletop, options=opts, rng=np.random.default_rng(0))
     assert res.success, res.message
     assert res.actions <= reference
+
+
+def _boxed_three_cycle(gap: float):
+    """A 3-cycle in a row; a finished neighbour ``gap`` beside object 2's goal (+y)."""
+    objects = {i: ObjectSpec(i, Shape.BOX, (0.05, 0.05, 0.06)) for i in range(4)}
+    start = {i: Pose2(x, 0.0, 0.0) for i, x in enumerate((-0.12, 0.0, 0.12))}
+    start[3] = Pose2(-0.12, 0.05 + gap, 0.0)
+    goal = {0: start[1], 1: start[2], 2: start[0], 3: start[3]}
+    return objects, start, goal
+
+
+def test_a_buffer_pose_that_takes_a_later_grasp_breaks_the_order(room, cell):
+    # The order buffers 0, then places 2 where 0 stood: its grasps across y are taken by
+    # the finished neighbour, so a buffer 1 cm beside that spot (-x) leaves it none.
+    objects, start, goal = _boxed_three_cycle(0.01)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    model = _model(room, cell, objects, start, goal)
+    order, _ = search_order(model)
+    assert [(m.object_id, m.to_buffer) for m in order] == [
+        (0, True),
+        (2, False),
+        (1, False),
+        (0, False),
+    ]
+    state = order_from_moves(objects, start, goal, order, opts)
+    step = [(0, True)]
+    assert buffer_keeps_order(room, objects, state, step, 0, Pose2(0.0, 0.3, 0.0))
+    beside = Pose2(goal[2].x - 0.06, 0.0, 0.0)
+    assert not buffer_keeps_order(room, objects, state, step, 0, beside)
+    # A step that is not the order's next move keeps nothing, whatever the pose.
+    assert not buffer_keeps_order(room, objects, state, [(1, True)], 1, Pose2(0.0, 0.3, 0.0))
+
+
+def test_an_order_sent_over_ros_is_rebuilt_or_refused_naming_the_problem(room, cell):
+    objects, start, goal = _boxed_three_cycle(0.01)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    order, _ = search_order(_model(room, cell, objects, start, goal))
+    state = order_from_moves(objects, start, goal, order, opts)
+    assert state.moves == order and legal(state.model, state.loc, state.moves)
+    with pytest.raises(ValueError, match=r"unknown object\(s\) \[7\]"):
+        order_from_moves(objects, start, goal, [*order, OrderMove(7, False)], opts)
+    # 2 straight to its goal while 0 still stands there: not a legal order.
+    with pytest.raises(ValueError, match="cannot be done one after the other"):
+        order_from_moves(objects, start, goal, [OrderMove(2, False), *order], opts)
+    with pytest.raises(ValueError, match="grasp-room model"):
+        order_from_moves(objects, start, goal, order, TaskPlannerOptions())
