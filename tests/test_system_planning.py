@@ -1,5 +1,6 @@
 """System test: task planner and motion planner processes, PlanMotion and plan-only Rearrange."""
 
+import copy
 import json
 from pathlib import Path
 
@@ -9,7 +10,7 @@ from helpers import REPO, arrangements, running_example
 from sensor_msgs.msg import JointState
 
 from sdar_interfaces.action import Rearrange
-from sdar_interfaces.msg import ArmState, DualArmMotion
+from sdar_interfaces.msg import ArmState, DualArmMotion, OrderMove
 from sdar_interfaces.srv import PlanMotion, PlanTask
 
 pytestmark = pytest.mark.system
@@ -70,6 +71,22 @@ def test_plan_motion_between_two_processes(launch, client_node):
     goals = {o.id: o.pose for o in goal.objects}
     for oid in moved:
         assert abs(after[oid].x - goals[oid].x) < 1e-9 and abs(after[oid].y - goals[oid].y) < 1e-9
+
+    # SDAR-T's searched order travels with the plan; a malformed one is refused by name.
+    assert plan.order and plan.keeping >= 1
+    broken = copy.deepcopy(plan)
+    broken.order = [*plan.order, OrderMove(object_id=77, to_buffer=False, swap_with=-1)]
+    bad = copy.deepcopy(req)
+    bad.task_plan = broken
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", bad)
+    assert resp.status == PlanMotion.Response.INVALID_REQUEST
+    assert "task_plan.order" in resp.message and "[77]" in resp.message
+    broken = copy.deepcopy(plan)
+    broken.keeping = len(plan.candidates) + 1
+    bad.task_plan = broken
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", bad)
+    assert resp.status == PlanMotion.Response.INVALID_REQUEST
+    assert "keeping" in resp.message
 
     # Wrong joint names: a clear error, and the node keeps serving.
     bad = PlanMotion.Request(

@@ -10,7 +10,8 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Pose, Pose2D
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Pose2
-from sdar_task_planner.conversions import sub_task_from_msg, sub_task_to_msg
+from sdar_task_planner.conversions import order_move_from_msg, sub_task_from_msg, sub_task_to_msg
+from sdar_task_planner.order_search import OrderMove
 from sdar_task_planner.sdar_t import GripperAction, TaskPlan
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -32,14 +33,28 @@ _MODES = {
 }
 
 
-def task_plan_from_msg(msg: TaskPlanMsg) -> TaskPlan:
-    """TaskPlan message → core (candidates, gripper actions, buffer flag)."""
-    return TaskPlan(
-        candidates=tuple(sub_task_from_msg(c) for c in msg.candidates),
+def task_plan_from_msg(msg: TaskPlanMsg) -> tuple[TaskPlan, list[OrderMove]]:
+    """TaskPlan message → core plan and the searched order's moves.
+
+    The caller rebuilds the order from the table (``sdar_t.order_from_moves``).
+
+    Raises:
+        ValueError: ``keeping`` counts more candidates than there are.
+    """
+    candidates = tuple(sub_task_from_msg(c) for c in msg.candidates)
+    if msg.keeping > len(candidates):
+        raise ValueError(
+            f"task_plan.keeping = {msg.keeping} but it has {len(candidates)} candidate(s)"
+        )
+    plan = TaskPlan(
+        candidates=candidates,
         left_gripper=GripperAction(msg.left_gripper_action),
         right_gripper=GripperAction(msg.right_gripper_action),
         need_buffer=bool(msg.need_buffer),
+        searched_actions=len(msg.order) if msg.order else None,
+        keeping=int(msg.keeping),
     )
+    return plan, [order_move_from_msg(m) for m in msg.order]
 
 
 def joint_positions(msg: JointState, cell: Cell) -> np.ndarray:

@@ -18,7 +18,9 @@ from sdar_task_planner.conversions import (
     problem_from_msgs,
 )
 from sdar_task_planner.feasibility import InfeasibleError, check_arrangement, check_objects
+from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.node_parameters import ConfigurationError, Spec
+from sdar_task_planner.sdar_t import TaskPlannerOptions, order_from_moves
 
 from sdar_interfaces.srv import PlanMotion
 from sdar_task_planner import node_parameters
@@ -85,6 +87,10 @@ class MotionPlannerNode(Node):
         except (ValueError, OSError) as err:
             message = " ".join(str(err).split())
             raise ConfigurationError(f"parameter 'cell_file' = {cell_file!r}: {message}") from None
+        # The grasp-room model SDAR-T searched its order in: TaskPlan.order is rebuilt in it.
+        self.order_options = TaskPlannerOptions(
+            margin=self.cell.tabletop.clearance, grasp_room=GraspRoom(self.cell)
+        )
         self.options = self._options(self.values)
         self._planners: dict[frozenset, MotionPlanner] = {}
         self._lock = threading.Lock()  # one planning request at a time
@@ -147,7 +153,7 @@ class MotionPlannerNode(Node):
             if request.left_state.arm or request.right_state.arm:
                 # SDAR-M plans from free arms; states that are given must still agree.
                 arm_states_from_msgs(request.left_state, request.right_state, objects)
-            task_plan = task_plan_from_msg(request.task_plan)
+            task_plan, order_moves = task_plan_from_msg(request.task_plan)
             if not task_plan.candidates:
                 raise ValueError("task_plan has no candidates")
             for c in task_plan.candidates:
@@ -162,6 +168,14 @@ class MotionPlannerNode(Node):
             check_arrangement(objects, goal, self.cell.tabletop, name="goal")
         except InfeasibleError as err:
             return self._fail(response, PlanMotion.Response.INVALID_REQUEST, str(err))
+        if order_moves:
+            try:
+                order = order_from_moves(objects, current, goal, order_moves, self.order_options)
+            except ValueError as err:
+                return self._fail(
+                    response, PlanMotion.Response.INVALID_REQUEST, f"task_plan.order: {err}"
+                )
+            task_plan = replace(task_plan, order=order)
         with self._lock:
             planner = self._planner(objects, bool(request.allow_fallbacks))
             planner.openings.update(finger_openings(request.joint_state, self.cell))

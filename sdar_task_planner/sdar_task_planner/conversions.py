@@ -17,11 +17,13 @@ from sdar_interfaces.msg import Arrangement as ArrangementMsg
 from sdar_interfaces.msg import DependencyGraph as DependencyGraphMsg
 from sdar_interfaces.msg import IdGroup
 from sdar_interfaces.msg import Object as ObjectMsg
+from sdar_interfaces.msg import OrderMove as OrderMoveMsg
 from sdar_interfaces.msg import SubTask as SubTaskMsg
 from sdar_interfaces.msg import TaskPlan as TaskPlanMsg
 
 from .arrangement import ObjectSpec, Pose2, Shape
 from .dependency_graph import DependencyGraph, GraphStructure
+from .order_search import OrderMove
 from .sdar_t import ArmAction, ArmState, ArmTask, Gripper, Stage, SubTask, SubTaskKind, TaskPlan
 
 _SHAPES = {ObjectMsg.BOX: Shape.BOX, ObjectMsg.CYLINDER: Shape.CYLINDER}
@@ -213,7 +215,21 @@ def task_plan_to_msg(plan: TaskPlan) -> TaskPlanMsg:
         left_gripper_action=plan.left_gripper.value,
         right_gripper_action=plan.right_gripper.value,
         need_buffer=plan.need_buffer,
+        order=[] if plan.order is None else [order_move_to_msg(m) for m in plan.order.moves],
+        keeping=plan.keeping,
     )
+
+
+def order_move_to_msg(move: OrderMove) -> OrderMoveMsg:
+    """Core OrderMove → message."""
+    swap = OrderMoveMsg.NO_SWAP if move.swap_with is None else move.swap_with
+    return OrderMoveMsg(object_id=move.object_id, to_buffer=move.to_buffer, swap_with=swap)
+
+
+def order_move_from_msg(msg: OrderMoveMsg) -> OrderMove:
+    """OrderMove message → core."""
+    swap = None if msg.swap_with == OrderMoveMsg.NO_SWAP else int(msg.swap_with)
+    return OrderMove(int(msg.object_id), bool(msg.to_buffer), swap)
 
 
 def graph_to_msg(
