@@ -109,6 +109,8 @@ class OrderModel:
             for m in self.block[k]
             if swaps and k < m and k in self.block[m]
         ]
+        self.waits = self._waits()
+        self._packed: dict[int, int] = {}
         # Who each object at its goal blocks (for the "harmless move" and make-room tests).
         self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
         for k in range(n):
@@ -116,6 +118,104 @@ class OrderModel:
                 for m, where_m, _ in self.masks[k][where]:
                     if where_m == GOAL:
                         self.blocks_at_goal[m].append((k, where))
+
+    def _waits(self) -> list[int]:
+        """``waits[k]``: the objects that must move before k if both go straight to goal.
+
+        A bitmask. m precedes k when m at its current pose alone keeps k from its goal (m's
+        footprint on k's goal, or every grasp of k blocked at its pick or its place), or
+        when k at its goal alone leaves m no grasp to go to its goal with. Other objects
+        can only take more grasps, so a cycle of this relation among objects still at
+        their current poses means one of them takes a buffer (an object that moves more
+        than once, whatever its moves, is the only way out). A swap's two halves are left
+        unrelated (a dual-arm swap lifts both before it places either).
+        """
+        n = len(self.ids)
+        swaps = set(self.swaps)
+        out = [0] * n
+        for k in range(n):
+            if self.start[k] == GOAL:
+                continue
+            blocked: tuple[dict[int, int], dict[int, int]] = ({}, {})  # by m at CUR, GOAL
+            for where in (CUR, GOAL):
+                for m, where_m, mask in self.masks[k][where]:
+                    by = blocked[where_m]
+                    by[m] = by.get(m, 0) | mask
+            for m in range(n):
+                if m == k or self.start[m] == GOAL or (min(k, m), max(k, m)) in swaps:
+                    continue
+                if m in self.block[k] or not self.full[k] & ~blocked[CUR].get(m, 0):
+                    out[k] |= 1 << m  # m leaves its current pose before k arrives
+                if not self.full[k] & ~blocked[GOAL].get(m, 0):
+                    out[m] |= 1 << k  # k goes before m arrives at its goal
+        return out
+
+    def lower_bound(self, loc: tuple[int, ...]) -> int:
+        """Admissible estimate of the moves left from ``loc`` (A*'s heuristic).
+
+        One move per object not at its goal, plus one buffer move per cycle of a set of
+        disjoint cycles among the objects still at their current poses in :attr:`waits`:
+        in each cycle some object must leave for a buffer before the others can go to
+        their goals. The cycles are packed greedily, shortest first (any disjoint set is a
+        lower bound).
+        """
+        cur = 0
+        left = 0
+        for k, v in enumerate(loc):
+            if v != GOAL:
+                left += 1
+                if v == CUR:
+                    cur |= 1 << k
+        packed = self._packed.get(cur)
+        if packed is None:
+            packed = self._packed[cur] = self._pack_cycles(cur)
+        return left + packed
+
+    def _pack_cycles(self, nodes: int) -> int:
+        count = 0
+        while True:
+            cycle = self._shortest_cycle(nodes)
+            if not cycle:
+                return count
+            count += 1
+            nodes &= ~cycle
+
+    def _shortest_cycle(self, nodes: int) -> int:
+        """Bitmask of a shortest cycle of :attr:`waits` within ``nodes`` (0: none)."""
+        best, best_len = 0, math.inf
+        rest = nodes
+        while rest:
+            s = (rest & -rest).bit_length() - 1
+            rest &= rest - 1
+            # Breadth-first from s back to s within nodes.
+            parent = {s: -1}
+            frontier = [s]
+            depth = 0
+            found = -1
+            while frontier and found < 0 and depth + 1 < best_len:
+                depth += 1
+                nxt = []
+                for u in frontier:
+                    succ = self.waits[u] & nodes
+                    if succ >> s & 1:
+                        found = u
+                        break
+                    while succ:
+                        v = (succ & -succ).bit_length() - 1
+                        succ &= succ - 1
+                        if v not in parent:
+                            parent[v] = u
+                            nxt.append(v)
+                frontier = nxt
+            if found >= 0:
+                mask, u = 0, found
+                while u >= 0:
+                    mask |= 1 << u
+                    u = parent[u]
+                best, best_len = mask, depth
+                if best_len <= 2:
+                    return best
+        return best
 
     def free(self, k: int, where: int, loc: tuple[int, ...]) -> int:
         """Mask of k's grasps at ``where`` free of the objects placed as in ``loc``."""
@@ -255,32 +355,53 @@ def search_order(
     model: OrderModel,
     *,
     budget: int = 3000,
-    weights: tuple[float, ...] = (1.0, 2.0, 4.0),
+    weights: tuple[float, ...] = (1.0, 16.0, 4.0, 1.5, 1.2),
     start: tuple[int, ...] | None = None,
+    bound: float = math.inf,
 ) -> tuple[list[OrderMove], bool] | None:
     """Fewest single-arm moves found to bring every object to its goal.
 
-    A* first (the result is optimal in the model: ``(moves, True)``); when it expands
-    ``budget`` nodes without an answer, weighted A* with each of ``weights[1:]`` in turn
-    (``(moves, False)``). None when every search ran out. ``start``: another state of
-    the model to search from (default its own).
+    A* first, ``budget`` nodes (the result is optimal in the model: ``(moves, True)``);
+    when it runs out, weighted A* with each of ``weights[1:]`` in turn, from greedy to
+    careful, each pruned to orders shorter than the best found so far, all of them
+    sharing another ``budget`` nodes (``(best, False)``). None when nothing was found.
+    ``start``: another state of the model to search from (default its own); ``bound``:
+    only orders of fewer moves are of interest.
     """
-    for w in weights:
-        found = _astar(model, budget, w, model.start if start is None else start)
+    origin = model.start if start is None else start
+    found, _ = _astar(model, budget, weights[0], origin, bound=bound)
+    if found is not None:
+        return found, weights[0] == 1.0
+    best: list[OrderMove] | None = None
+    left = budget
+    for w in weights[1:]:
+        if left <= 0:
+            break
+        found, used = _astar(model, left, w, origin, bound=bound if best is None else len(best))
+        left -= used
         if found is not None:
-            return found, w == 1.0
-    return None
+            best = found
+    return (best, False) if best is not None else None
 
 
 def _astar(
-    model: OrderModel, budget: int, weight: float, origin: tuple[int, ...]
-) -> list[OrderMove] | None:
+    model: OrderModel,
+    budget: int,
+    weight: float,
+    origin: tuple[int, ...],
+    *,
+    bound: float = math.inf,
+) -> tuple[list[OrderMove] | None, int]:
+    """A* (weighted by ``weight``) from ``origin`` for an order shorter than ``bound``.
+
+    Returns the order (None: none within ``budget`` expanded nodes) and the nodes
+    expanded.
+    """
     start, head = model.settle(origin)
     tie = itertools.count()
-
-    def h(loc: tuple[int, ...]) -> int:
-        return sum(1 for v in loc if v != GOAL)
-
+    h = model.lower_bound
+    if len(head) + h(start) >= bound:
+        return None, 0
     frontier = [(weight * h(start), 0, next(tie), start)]
     parent: dict[tuple[int, ...], tuple[tuple[int, ...] | None, list[OrderMove]]] = {
         start: (None, head)
@@ -292,20 +413,23 @@ def _astar(
         g = -neg_g
         if g > cost.get(loc, math.inf):
             continue
-        if h(loc) == 0:
-            return _unwind(parent, loc)
+        if all(v == GOAL for v in loc):
+            return _unwind(parent, loc), expanded
         expanded += 1
         if expanded > budget:
-            return None
+            return None, expanded
         for move, stepped in model.moves(loc):
             nxt, forced = model.settle(stepped)
             done = list(move) if isinstance(move, tuple) else [move]
             g2 = g + len(done) + len(forced)
             if g2 < cost.get(nxt, math.inf):
+                estimate = h(nxt)
+                if len(head) + g2 + estimate >= bound:
+                    continue
                 cost[nxt] = g2
                 parent[nxt] = (loc, [*done, *forced])
-                heapq.heappush(frontier, (g2 + weight * h(nxt), -g2, next(tie), nxt))
-    return None
+                heapq.heappush(frontier, (g2 + weight * estimate, -g2, next(tie), nxt))
+    return None, expanded
 
 
 def _unwind(parent, loc) -> list[OrderMove]:
@@ -387,7 +511,9 @@ def next_steps(
             if not keeps and researched < research:
                 # Another order may keep the count from there: search once more.
                 researched += 1
-                again = search_order(model, budget=research_budget, start=after)
+                again = search_order(
+                    model, budget=research_budget, start=after, bound=len(order) - 1
+                )
                 keeps = again is not None and 2 + len(again[0]) <= len(order)
             apart = model.separation(a.object_id, b.object_id) >= separation
             ranked.append(((0 if keeps else 1, 0 if apart else 1, i + j), (a, b, keeps)))
@@ -423,7 +549,8 @@ def keeps_count(
         return True
     if budget <= 0:
         return False
-    again = search_order(model, budget=budget, start=after)
+    bound = len(order) - len(moves) + 1
+    again = search_order(model, budget=budget, start=after, bound=bound)
     return again is not None and len(moves) + len(again[0]) <= len(order)
 
 

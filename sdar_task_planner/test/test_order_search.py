@@ -88,6 +88,17 @@ def test_search_finds_the_fewest_moves_of_exhaustive_search(room, cell, seed):
     assert optimal
     assert legal(model, model.start, order)
     assert len(order) == _fewest_by_bfs(model)
+    # A*'s estimate never exceeds what is left (admissible), here from the start.
+    assert model.lower_bound(model.start) <= len(order)
+
+
+def test_the_estimate_counts_a_buffer_per_cycle_of_objects_that_wait_for_each_other(room, cell):
+    # A 3-cycle of footprints: one object must take a buffer; the estimate knows it.
+    objects, start, goal = _boxed_three_cycle(0.01)
+    model = _model(room, cell, objects, start, goal)
+    order, optimal = search_order(model)
+    assert optimal and len(order) == 4
+    assert model.lower_bound(model.start) == 4
 
 
 @pytest.mark.parametrize("category", "RSDM")
