@@ -110,6 +110,7 @@ class OrderModel:
             if swaps and k < m and k in self.block[m]
         ]
         self.waits = self._waits()
+        self.cyclic = self._on_cycles()
         self._packed: dict[int, int] = {}
         # Who each object at its goal blocks (for the "harmless move" and make-room tests).
         self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
@@ -150,6 +151,17 @@ class OrderModel:
                     out[m] |= 1 << k  # k goes before m arrives at its goal
         return out
 
+    def _on_cycles(self) -> int:
+        """Bitmask of the objects on some cycle of :attr:`waits` (the others never are)."""
+        n = len(self.waits)
+        reach = list(self.waits)
+        for m in range(n):  # transitive closure (Floyd–Warshall on bitmasks)
+            bit = 1 << m
+            for k in range(n):
+                if reach[k] & bit:
+                    reach[k] |= reach[m]
+        return sum(1 << k for k in range(n) if reach[k] >> k & 1)
+
     def lower_bound(self, loc: tuple[int, ...]) -> int:
         """Admissible estimate of the moves left from ``loc`` (A*'s heuristic).
 
@@ -166,6 +178,7 @@ class OrderModel:
                 left += 1
                 if v == CUR:
                     cur |= 1 << k
+        cur &= self.cyclic
         packed = self._packed.get(cur)
         if packed is None:
             packed = self._packed[cur] = self._pack_cycles(cur)
@@ -355,33 +368,61 @@ def search_order(
     model: OrderModel,
     *,
     budget: int = 3000,
-    weights: tuple[float, ...] = (1.0, 16.0, 4.0, 1.5, 1.2),
     start: tuple[int, ...] | None = None,
     bound: float = math.inf,
+    exact_only: bool = False,
 ) -> tuple[list[OrderMove], bool] | None:
     """Fewest single-arm moves found to bring every object to its goal.
 
-    A* first, ``budget`` nodes (the result is optimal in the model: ``(moves, True)``);
-    when it runs out, weighted A* with each of ``weights[1:]`` in turn, from greedy to
-    careful, each pruned to orders shorter than the best found so far, all of them
-    sharing another ``budget`` nodes (``(best, False)``). None when nothing was found.
+    Greedy best-first first (weight 16, then pure greedy if that runs out): an upper
+    bound. When it is within :data:`CLOSE_GAP` of A*'s estimate or at most
+    :data:`EXACT_UP_TO` objects are left to move, A* below it, ``budget``
+    nodes: its answer, or the greedy one when A* exhausts the space below, is optimal
+    in the model (``(moves, True)``). Otherwise (and when A* runs out) weighted A* with
+    weights 4, 1.5, 1.2 in turn, each pruned below the best order so far, sharing
+    another ``budget`` nodes (``(best, False)``). None when nothing was found.
     ``start``: another state of the model to search from (default its own); ``bound``:
-    only orders of fewer moves are of interest.
+    only orders of fewer moves are of interest; ``exact_only``: A* alone (None unless
+    it proves an optimum).
     """
     origin = model.start if start is None else start
-    found, _ = _astar(model, budget, weights[0], origin, bound=bound)
-    if found is not None:
-        return found, weights[0] == 1.0
+    if exact_only:
+        found, _, _ = _astar(model, budget, 1.0, origin, bound=bound)
+        return (found, True) if found is not None else None
     best: list[OrderMove] | None = None
+    for w in (16.0, 1000.0):
+        best, _, _ = _astar(model, budget, w, origin, bound=bound)
+        if best is not None:
+            break
+    settled, head = model.settle(origin)
+    estimate = len(head) + model.lower_bound(settled)
+    if best is not None and len(best) <= estimate:
+        return best, True
+    left_to_move = sum(1 for v in settled if v != GOAL)
+    if best is None or len(best) - estimate <= CLOSE_GAP or left_to_move <= EXACT_UP_TO:
+        cap = bound if best is None else len(best)
+        found, _, exhausted = _astar(model, budget, 1.0, origin, bound=cap)
+        if found is not None:
+            return found, True
+        if exhausted and best is not None:
+            return best, True
     left = budget
-    for w in weights[1:]:
+    for w in (4.0, 1.5, 1.2):
         if left <= 0:
             break
-        found, used = _astar(model, left, w, origin, bound=bound if best is None else len(best))
+        cap = bound if best is None else len(best)
+        found, used, _ = _astar(model, left, w, origin, bound=cap)
         left -= used
         if found is not None:
             best = found
     return (best, False) if best is not None else None
+
+
+# A* runs only when the greedy order is at most this many moves above its estimate: a
+# wider gap needs more nodes than any budget here (R40: estimate 43, greedy 104).
+CLOSE_GAP = 4
+# ... or when at most this many objects are left to move (A* proves most such tables).
+EXACT_UP_TO = 16
 
 
 def _astar(
@@ -391,17 +432,17 @@ def _astar(
     origin: tuple[int, ...],
     *,
     bound: float = math.inf,
-) -> tuple[list[OrderMove] | None, int]:
+) -> tuple[list[OrderMove] | None, int, bool]:
     """A* (weighted by ``weight``) from ``origin`` for an order shorter than ``bound``.
 
-    Returns the order (None: none within ``budget`` expanded nodes) and the nodes
-    expanded.
+    Returns the order (None: none within ``budget`` expanded nodes), the nodes
+    expanded and whether the search space below ``bound`` was exhausted.
     """
     start, head = model.settle(origin)
     tie = itertools.count()
     h = model.lower_bound
     if len(head) + h(start) >= bound:
-        return None, 0
+        return None, 0, True
     frontier = [(weight * h(start), 0, next(tie), start)]
     parent: dict[tuple[int, ...], tuple[tuple[int, ...] | None, list[OrderMove]]] = {
         start: (None, head)
@@ -414,10 +455,10 @@ def _astar(
         if g > cost.get(loc, math.inf):
             continue
         if all(v == GOAL for v in loc):
-            return _unwind(parent, loc), expanded
+            return _unwind(parent, loc), expanded, False
         expanded += 1
         if expanded > budget:
-            return None, expanded
+            return None, expanded, False
         for move, stepped in model.moves(loc):
             nxt, forced = model.settle(stepped)
             done = list(move) if isinstance(move, tuple) else [move]
@@ -429,7 +470,7 @@ def _astar(
                 cost[nxt] = g2
                 parent[nxt] = (loc, [*done, *forced])
                 heapq.heappush(frontier, (g2 + weight * estimate, -g2, next(tie), nxt))
-    return None, expanded
+    return None, expanded, weight == 1.0
 
 
 def _unwind(parent, loc) -> list[OrderMove]:
@@ -613,6 +654,8 @@ class OrderState:
 
 
 _CACHE: dict[tuple, tuple[OrderModel, tuple[int, ...], list[OrderMove], bool]] = {}
+# The last answer per table (objects and goals): a table that followed it needs no search.
+_LAST: dict[tuple, tuple[OrderModel, tuple[int, ...], list[OrderMove], bool]] = {}
 _CACHE_SIZE = 64
 
 
@@ -629,8 +672,9 @@ def plan_order(
     """The searched order from ``current`` (model, its state, moves, optimal in the model).
 
     Answers are remembered for the states the order passes through while it moves
-    objects straight to their goals, so a session that follows it searches once per
-    buffer move, not once per step.
+    objects straight to their goals; a table that followed the last order with buffer
+    moves too takes what is left of it, when that is still legal with the buffers where
+    they are. A session that follows its order searches again only where it left it.
     """
     done = frozenset(done)
     key = _key(room, objects, current, goal, done)
@@ -638,12 +682,20 @@ def plan_order(
     if hit is not None:
         return hit
     model = OrderModel(room, objects, current, goal, done=done, footprint=footprint)
-    found = search_order(model, budget=budget)
-    if found is None:
-        return None
-    order, optimal = found
+    base = _base_key(room, objects, goal)
+    rest = _followed(model, current, _LAST.get(base))
+    if rest is not None:
+        order, optimal = rest, False
+    else:
+        found = search_order(model, budget=budget)
+        if found is None:
+            return None
+        order, optimal = found
     answer = (model, model.start, order, optimal)
     _remember(key, answer)
+    _LAST[base] = answer
+    if len(_LAST) > _CACHE_SIZE:
+        _LAST.pop(next(iter(_LAST)))
     loc, poses, finished = model.start, dict(current), set(done)
     for k, move in enumerate(order):
         if move.to_buffer:
@@ -659,6 +711,56 @@ def plan_order(
             _key(room, objects, poses, goal, frozenset(finished)), (model, loc, rest, optimal)
         )
     return answer
+
+
+def _followed(
+    model: OrderModel,
+    current: Mapping[int, Pose2],
+    last: tuple[OrderModel, tuple[int, ...], list[OrderMove], bool] | None,
+) -> list[OrderMove] | None:
+    """What is left of the last order on this table, if the table followed it.
+
+    The objects that reached their goals since drop their moves up to their goal move,
+    those that went to a buffer drop that buffer move; the rest must still be legal in
+    ``model``, the table as it is now (the buffers where they really are). None when
+    the table did something else (then the order is searched again).
+    """
+    if last is None:
+        return None
+    before, loc, order, _ = last
+    rest = list(order)
+    for k, oid in enumerate(before.ids):
+        now = model.start[model.index[oid]]
+        was = loc[k]
+        if now == GOAL and was == GOAL:
+            continue
+        if was == CUR and now == CUR and _same(current[oid], before.poses[k][0]):
+            continue
+        mine = [n for n, m in enumerate(rest) if m.object_id == oid]
+        if not mine or rest[mine[0]].swap_with is not None:
+            return None
+        if now == GOAL:
+            goal_moves = [n for n in mine if not rest[n].to_buffer]
+            if not goal_moves:
+                return None
+            drop = {n for n in mine if n <= goal_moves[0]}
+        elif rest[mine[0]].to_buffer:
+            drop = {mine[0]}
+        else:
+            return None  # moved, but not where the order sent it
+        rest = [m for n, m in enumerate(rest) if n not in drop]
+    if not legal(model, model.start, rest):
+        return None
+    return rest
+
+
+def _same(a: Pose2, b: Pose2, tol: float = 1e-3) -> bool:
+    d = (a.theta - b.theta + math.pi) % (2 * math.pi) - math.pi
+    return math.hypot(a.x - b.x, a.y - b.y) <= tol and abs(d) <= 10 * tol
+
+
+def _base_key(room, objects, goal) -> tuple:
+    return (id(room), tuple((oid, objects[oid], goal[oid]) for oid in sorted(goal)))
 
 
 def _key(room, objects, current, goal, done) -> tuple:
@@ -694,5 +796,5 @@ def single_arm_reference(
     bound from a weighted search would flatter a plan compared with it).
     """
     model = OrderModel(room, objects, start, goal, done=done, footprint=footprint, swaps=False)
-    found = search_order(model, budget=budget, weights=(1.0,))
+    found = search_order(model, budget=budget, exact_only=True)
     return len(found[0]) if found is not None else None
