@@ -208,6 +208,11 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     }
 
 
+# A* nodes for the single-arm reference up to 20 objects (R16-dense needs ~90 000, about
+# 15 s; larger tables stay at 5 000: no budget here proves them).
+REFERENCE_BUDGET = 100_000
+
+
 def grasp_room_reference(instance: Any, cell: Any) -> int | None:
     """The single-arm optimum with grasp room, None if not proven in the search budget.
 
@@ -226,6 +231,7 @@ def grasp_room_reference(instance: Any, cell: Any) -> int | None:
         instance.goal,
         done=graph.done,
         footprint=graph.successors,
+        budget=REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000,
     )
 
 
