@@ -42,7 +42,7 @@ def task_plan_from_msg(msg: TaskPlanMsg) -> tuple[TaskPlan, list[OrderMove]]:
         ValueError: ``keeping`` counts more candidates than there are.
     """
     candidates = tuple(sub_task_from_msg(c) for c in msg.candidates)
-    if msg.keeping > len(candidates):
+    if candidates and msg.keeping > len(candidates):  # none: the caller names that first
         raise ValueError(
             f"task_plan.keeping = {msg.keeping} but it has {len(candidates)} candidate(s)"
         )
