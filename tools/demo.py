@@ -299,7 +299,15 @@ def _start_cell(procs: list, env: dict, options: DemoOptions, instance_file: Pat
             **live_render,
         )
     )
-    procs.append(_start("sdar_ur_driver_shim", "ur_driver_shim_node", env, use_sim_time=True))
+    # Eight processes share the machine with a simulation faster than real time: a 1 s
+    # lead of each segment's start stamp (the driver-side default is 0.5 s) absorbs a
+    # scheduling hiccup (seen: a segment delivered 0.39 s wall past a 0.5 s lead, the arm
+    # started part-way through and the step failed its path tolerance).
+    procs.append(
+        _start(
+            "sdar_ur_driver_shim", "ur_driver_shim_node", env, use_sim_time=True, start_delay=1.0
+        )
+    )
     procs.append(_start("sdar_motion_planner", "motion_planner_node", env))
     procs.append(
         _start("sdar_task_planner", "task_planner_node", env, use_sim_time=True, output_dir=OUT)
