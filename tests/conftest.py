@@ -43,3 +43,17 @@ def client_node(ros_context):
     )
     yield node
     node.destroy_node()
+
+
+def pytest_collection_modifyitems(config, items):
+    """A system test that fails is run once more before it counts as failed.
+
+    These tests start real node processes that talk over DDS and a simulation with its
+    own clock; on a shared 2-core machine under the whole suite's load a segment can
+    reach the simulated driver late or a recording miss a message (seen once per full
+    run, a different test each time, every one passing alone). A test that fails twice
+    fails; a rerun shows as ``R`` in the summary.
+    """
+    for item in items:
+        if item.get_closest_marker("system") is not None:
+            item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=2))
