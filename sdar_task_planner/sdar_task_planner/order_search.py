@@ -734,7 +734,11 @@ def _followed(
         was = loc[k]
         if now == GOAL and was == GOAL:
             continue
-        if was == CUR and now == CUR and _same(current[oid], before.poses[k][0]):
+        if (
+            was == CUR
+            and now == CUR
+            and current[oid].close_to(before.poses[k][0], position_tol=1e-3, angle_tol=1e-2)
+        ):
             continue
         mine = [n for n, m in enumerate(rest) if m.object_id == oid]
         if not mine or rest[mine[0]].swap_with is not None:
@@ -752,11 +756,6 @@ def _followed(
     if not legal(model, model.start, rest):
         return None
     return rest
-
-
-def _same(a: Pose2, b: Pose2, tol: float = 1e-3) -> bool:
-    d = (a.theta - b.theta + math.pi) % (2 * math.pi) - math.pi
-    return math.hypot(a.x - b.x, a.y - b.y) <= tol and abs(d) <= 10 * tol
 
 
 def _base_key(room, objects, goal) -> tuple:
