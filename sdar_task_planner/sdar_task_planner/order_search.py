@@ -18,8 +18,10 @@ The model (the same geometry as :mod:`.grasp_constraints`):
 * a move to a buffer needs one free grasp where the object is; an object at its goal
   goes to a buffer only when it blocks a grasp of an unfinished object.
 
-Search: A* on the action count with ``h`` = objects not at their goal (admissible),
-ties broken towards deeper nodes. A move to the goal that blocks no grasp of any other
+Search: A* on the action count with an admissible ``h`` (:meth:`OrderModel.lower_bound`:
+objects not at their goal, a buffer per disjoint cycle of objects waiting for each
+other, two moves per object boxed in by objects at their goals), ties broken towards
+deeper nodes; greedy and weighted passes order their frontier by less cautious guides. A move to the goal that blocks no grasp of any other
 object is applied at once (it commutes with every other move and only frees space), so
 the search branches only where moves interfere. A node budget bounds the time; on a
 budget overrun the search returns None and SDAR-T keeps its own ranking.
@@ -112,6 +114,11 @@ class OrderModel:
         self.waits = self._waits()
         self.cyclic = self._on_cycles()
         self._packed: dict[int, int] = {}
+        self._per_grasp: list[tuple[list[tuple[int, int]], list[tuple[int, int]]]] | None = None
+        self._harm_masks: list[tuple[int, int, int]] | None = None
+        self._by_goals: list[tuple[list[tuple[int, int]], ...]] | None = None
+        self._by_goals_any: list[int] = []
+        self.block_mask = [sum(1 << m for m in b) for b in self.block]
         # Who each object at its goal blocks (for the "harmless move" and make-room tests).
         self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
         for k in range(n):
@@ -182,7 +189,135 @@ class OrderModel:
         packed = self._packed.get(cur)
         if packed is None:
             packed = self._packed[cur] = self._pack_cycles(cur)
-        return left + packed
+        return left + packed + 2 * self._stuck(loc)
+
+    def _stuck(self, loc: tuple[int, ...]) -> int:
+        """Objects at their goals that must leave and come back: a disjoint-set count.
+
+        An object not at its goal whose every grasp where it lies (or every grasp at its
+        goal) is blocked by some object already at its goal cannot move until one of those
+        leaves its goal (a buffer move and a goal move again; objects elsewhere move
+        anyway, and buffers block nothing). Such objects with pairwise disjoint sets of
+        blockers each cost two moves of distinct objects.
+        """
+        blockers = [who for who, _ in self._hard_blocks(loc) if who]
+        if not blockers:
+            return 0
+        blockers.sort(key=int.bit_count)
+        used, count = 0, 0
+        for who in blockers:
+            if not who & used:
+                used |= who
+                count += 1
+        return count
+
+    def _hard_blocks(self, loc: tuple[int, ...]) -> list[tuple[int, int]]:
+        """Per object not at its goal: who at their goals block it, and how (see below).
+
+        ``(who, 0)`` when every grasp at one end (where it lies, or its goal) is blocked by
+        the objects ``who`` at their goals: it cannot move until one of them leaves.
+        ``(0, 1 << k)`` when each end has a grasp those leave free but no grasp is free
+        at both: k goes through a buffer (or one of them leaves). Others are left out.
+        """
+        if self._by_goals is None:
+            self._by_goals = [
+                tuple(
+                    [(1 << m, mask) for m, where_m, mask in self.masks[k][where] if where_m == GOAL]
+                    for where in (CUR, GOAL)
+                )
+                for k in range(len(self.ids))
+            ]
+            self._by_goals_any = [
+                sum(bit for per in ends for bit, _ in per) for ends in self._by_goals
+            ]
+        _, at_goal, _ = _sets(loc)
+        out: list[tuple[int, int]] = []
+        for k, here in enumerate(loc):
+            if here == GOAL or not self._by_goals_any[k] & at_goal:
+                continue
+            both = 0
+            for where in (CUR, GOAL) if here == CUR else (GOAL,):
+                hard = 0  # grasps with a blocker at its goal
+                who = 0
+                for bit, mask in self._by_goals[k][where]:
+                    if bit & at_goal:
+                        hard |= mask
+                        who |= bit
+                if hard and not self.full[k] & ~hard:
+                    out.append((who, 0))
+                    break
+                both |= hard
+            else:
+                if here == CUR and both and not self.full[k] & ~both:
+                    out.append((0, 1 << k))
+        return out
+
+    def _grasp_blockers(self) -> list[tuple[list[tuple[int, int]], list[tuple[int, int]]]]:
+        """Per object, per grasp: bitmasks of who blocks it ``(at their CUR, at their GOAL)``.
+
+        ``[k][0][g]``: for a move from k's current pose (pick and place end together),
+        ``[k][1][g]``: from a buffer (the place end).
+        """
+        if self._per_grasp is not None:
+            return self._per_grasp
+        out = []
+        for k in range(len(self.ids)):
+            rows = [[0, 0, 0, 0] for _ in range(self.full[k].bit_length())]
+            for where in (CUR, GOAL):
+                for m, where_m, mask in self.masks[k][where]:
+                    if where_m == BUF:
+                        continue  # a placed buffer (relaxed: blocks nothing)
+                    col = 2 * (where == GOAL) + (where_m == GOAL)
+                    bits = mask
+                    while bits:
+                        g = (bits & -bits).bit_length() - 1
+                        bits &= bits - 1
+                        rows[g][col] |= 1 << m
+            out.append(
+                (
+                    [(pc | cc, pg | cg) for pc, pg, cc, cg in rows],  # from CUR: both ends
+                    [(cc, cg) for _, _, cc, cg in rows],  # from a buffer: the goal end
+                )
+            )
+        self._per_grasp = out
+        return out
+
+    def unreached(self, loc: tuple[int, ...]) -> int:
+        """Objects that no sequence of goal moves alone brings home, relaxed.
+
+        The relaxation lets an object that reaches its goal block nothing there (those
+        already at their goals do block); every object it leaves out needs some buffer
+        move first. A tie-break for the weighted searches: which buffer move opens most.
+        """
+        per_grasp = self._grasp_blockers()
+        cur, goal, _ = _sets(loc)
+        left = [k for k, v in enumerate(loc) if v != GOAL]
+        changed = True
+        while changed and left:
+            changed = False
+            still = []
+            for k in left:
+                if self.block_mask[k] & cur:
+                    still.append(k)
+                    continue
+                for by_cur, by_goal in per_grasp[k][loc[k] == BUF]:
+                    if not (by_cur & cur or by_goal & goal):
+                        break
+                else:
+                    still.append(k)
+                    continue
+                cur &= ~(1 << k)
+                changed = True
+            left = still
+        return len(left)
+
+    def regrasps(self, loc: tuple[int, ...]) -> int:
+        """Objects whose grasps free at their two ends (of those at goals) do not meet.
+
+        Each goes through a buffer unless a neighbour leaves its goal: not admissible
+        (one neighbour leaving can free several), so only a guide for weighted searches.
+        """
+        return sum(1 for _, own in self._hard_blocks(loc) if own)
 
     def _pack_cycles(self, nodes: int) -> int:
         count = 0
@@ -255,12 +390,20 @@ class OrderModel:
         A grasp where an object lies matters while it lies there; a goal grasp matters
         until the object is at its goal.
         """
-        return any(
-            (where == CUR and loc[m] == CUR)
-            or (where == GOAL and loc[m] != GOAL)
-            or (where == BUF and loc[m] == BUF)
-            for m, where in self.blocks_at_goal[k]
-        )
+        return self._harms(k, *_sets(loc))
+
+    def _harms(self, k: int, cur: int, goal: int, buf: int) -> bool:
+        """:meth:`harms` with the state as bitmasks (:func:`_sets`)."""
+        if self._harm_masks is None:
+            masks = []
+            for pairs in self.blocks_at_goal:
+                by = [0, 0, 0]
+                for m, where in pairs:
+                    by[where] |= 1 << m
+                masks.append(tuple(by))
+            self._harm_masks = masks
+        at_cur, at_goal, at_buf = self._harm_masks[k]
+        return bool(at_cur & cur or at_goal & ~goal or at_buf & buf)
 
     def placed(
         self, room: GraspRoom, objects: Mapping[int, ObjectSpec], oid: int, pose: Pose2
@@ -272,6 +415,9 @@ class OrderModel:
         buffer the motion layer found against the order, :func:`buffer_keeps_order`).
         """
         out = copy.copy(self)
+        out._per_grasp = None
+        out._harm_masks = None
+        out._by_goals = None
         k = self.index[oid]
         spec = objects[oid]
         out.masks = [tuple(list(per) for per in m) for m in self.masks]
@@ -322,16 +468,19 @@ class OrderModel:
     def settle(self, loc: tuple[int, ...]) -> tuple[tuple[int, ...], list[OrderMove]]:
         """Apply harmless goal moves until none is left."""
         applied: list[OrderMove] = []
+        cur, goal, buf = _sets(loc)
         changed = True
         while changed:
             changed = False
             for k, here in enumerate(loc):
                 if (
                     here != GOAL
-                    and not self.harms(k, loc)
+                    and not self._harms(k, cur, goal, buf)
                     and self.to_goal_grasps(k, loc, _with(loc, k, BUF))
                 ):
                     loc = _with(loc, k, GOAL)
+                    bit = 1 << k
+                    cur, goal, buf = cur & ~bit, goal | bit, buf & ~bit
                     applied.append(OrderMove(self.ids[k], False))
                     changed = True
         return loc, applied
@@ -360,6 +509,14 @@ class OrderModel:
         return True
 
 
+def _sets(loc: tuple[int, ...]) -> tuple[int, int, int]:
+    """Bitmasks of the objects at their current poses, at their goals, in buffers."""
+    out = [0, 0, 0]
+    for k, v in enumerate(loc):
+        out[v] |= 1 << k
+    return out[CUR], out[GOAL], out[BUF]
+
+
 def _with(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:
     return (*loc[:k], value, *loc[k + 1 :])
 
@@ -374,13 +531,13 @@ def search_order(
 ) -> tuple[list[OrderMove], bool] | None:
     """Fewest single-arm moves found to bring every object to its goal.
 
-    Greedy best-first first (weight 16, then pure greedy if that runs out): an upper
-    bound. When it is within :data:`CLOSE_GAP` of A*'s estimate or at most
+    Greedy best-first first (weight 16, then pure greedy if that runs out), once with
+    each guide of :data:`_GUIDES`: the shortest is an upper bound. When it is within :data:`CLOSE_GAP` of A*'s estimate or at most
     :data:`EXACT_UP_TO` objects are left to move, A* below it, ``budget``
     nodes: its answer, or the greedy one when A* exhausts the space below, is optimal
-    in the model (``(moves, True)``). Otherwise (and when A* runs out) weighted A* with
-    weights 4, 1.5, 1.2 in turn, each pruned below the best order so far, sharing
-    another ``budget`` nodes (``(best, False)``). None when nothing was found.
+    in the model (``(moves, True)``). Otherwise (and when A* runs out) the weighted
+    passes of :data:`_PASSES` in turn, each pruned below the best order so far and
+    given at most a quarter of another ``budget`` nodes they share (``(best, False)``). None when nothing was found.
     ``start``: another state of the model to search from (default its own); ``bound``:
     only orders of fewer moves are of interest; ``exact_only``: A* alone (None unless
     it proves an optimum).
@@ -390,10 +547,13 @@ def search_order(
         found, _, _ = _astar(model, budget, 1.0, origin, bound=bound)
         return (found, True) if found is not None else None
     best: list[OrderMove] | None = None
-    for w in (16.0, 1000.0):
-        best, _, _ = _astar(model, budget, w, origin, bound=bound)
-        if best is not None:
-            break
+    for guide in _GUIDES:
+        for w in (16.0, 1000.0):
+            cap = bound if best is None else len(best)
+            found, _, _ = _astar(model, budget, w, origin, bound=cap, guide=guide)
+            if found is not None:
+                best = found
+                break
     settled, head = model.settle(origin)
     estimate = len(head) + model.lower_bound(settled)
     if best is not None and len(best) <= estimate:
@@ -407,11 +567,11 @@ def search_order(
         if exhausted and best is not None:
             return best, True
     left = budget
-    for w in (4.0, 1.5, 1.2):
+    for w, guide in _PASSES:
         if left <= 0:
             break
         cap = bound if best is None else len(best)
-        found, used, _ = _astar(model, left, w, origin, bound=cap)
+        found, used, _ = _astar(model, min(left, budget // 4), w, origin, bound=cap, guide=guide)
         left -= used
         if found is not None:
             best = found
@@ -432,25 +592,29 @@ def _astar(
     origin: tuple[int, ...],
     *,
     bound: float = math.inf,
+    guide: str = "bound",
 ) -> tuple[list[OrderMove] | None, int, bool]:
     """A* (weighted by ``weight``) from ``origin`` for an order shorter than ``bound``.
 
-    Returns the order (None: none within ``budget`` expanded nodes), the nodes
-    expanded and whether the search space below ``bound`` was exhausted.
+    ``guide`` (:data:`_GUIDES`) orders the frontier; the bound prunes with the
+    admissible estimate whatever the guide. Returns the order (None: none within
+    ``budget`` expanded nodes), the nodes expanded and whether the search space below
+    ``bound`` was exhausted.
     """
     start, head = model.settle(origin)
     tie = itertools.count()
     h = model.lower_bound
+    order_by, tie_break = _GUIDES[guide](model)
     if len(head) + h(start) >= bound:
         return None, 0, True
-    frontier = [(weight * h(start), 0, next(tie), start)]
+    frontier = [(weight * order_by(start), 0, 0, next(tie), start)]
     parent: dict[tuple[int, ...], tuple[tuple[int, ...] | None, list[OrderMove]]] = {
         start: (None, head)
     }
     cost = {start: 0}
     expanded = 0
     while frontier:
-        _, neg_g, _, loc = heapq.heappop(frontier)
+        _, _, neg_g, _, loc = heapq.heappop(frontier)
         g = -neg_g
         if g > cost.get(loc, math.inf):
             continue
@@ -469,8 +633,41 @@ def _astar(
                     continue
                 cost[nxt] = g2
                 parent[nxt] = (loc, [*done, *forced])
-                heapq.heappush(frontier, (g2 + weight * estimate, -g2, next(tie), nxt))
+                if order_by is not h:
+                    estimate = order_by(nxt)
+                heapq.heappush(
+                    frontier, (g2 + weight * estimate, tie_break(nxt), -g2, next(tie), nxt)
+                )
     return None, expanded, weight == 1.0
+
+
+# The bounded weighted passes after the greedy ones: weight 1.5 found the shortest
+# orders on scale and dense tables (weight 4 rarely beat the greedy order), each guide
+# once, then 1.2.
+_PASSES = [(w, guide) for w in (1.5, 1.2) for guide in ("regrasp", "open", "bound")]
+
+
+def _no_tie(_loc: tuple[int, ...]) -> int:
+    return 0
+
+
+def _bound_guide(model: OrderModel):
+    return model.lower_bound, _no_tie
+
+
+def _regrasp_guide(model: OrderModel):
+    return (lambda loc: model.lower_bound(loc) + model.regrasps(loc)), model.unreached
+
+
+def _open_guide(model: OrderModel):
+    return (lambda loc: model.lower_bound(loc) + model.unreached(loc)), model.unreached
+
+
+# How a search orders its frontier: by the admissible estimate alone; plus the objects
+# that need a buffer for a regrasp (ties: fewest left unreached); plus the objects goal
+# moves alone do not reach. No one of them is best on every table (the order search
+# tries them all).
+_GUIDES = {"bound": _bound_guide, "regrasp": _regrasp_guide, "open": _open_guide}
 
 
 def _unwind(parent, loc) -> list[OrderMove]:

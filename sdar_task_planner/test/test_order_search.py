@@ -92,6 +92,40 @@ def test_search_finds_the_fewest_moves_of_exhaustive_search(room, cell, seed):
     assert model.lower_bound(model.start) <= len(order)
 
 
+def _cost_to_go(model: OrderModel) -> dict[tuple[int, ...], float]:
+    """Fewest moves left from every state reachable from the start (Bellman–Ford)."""
+    edges: dict[tuple[int, ...], list[tuple[int, tuple[int, ...]]]] = {}
+    queue = deque([model.start])
+    while queue:
+        loc = queue.popleft()
+        if loc in edges:
+            continue
+        edges[loc] = [(2 if isinstance(m, tuple) else 1, nxt) for m, nxt in model.moves(loc)]
+        queue.extend(nxt for _, nxt in edges[loc] if nxt not in edges)
+    left = {loc: 0.0 if all(v == GOAL for v in loc) else float("inf") for loc in edges}
+    changed = True
+    while changed:
+        changed = False
+        for loc, out in edges.items():
+            best = min((c + left[n] for c, n in out), default=float("inf"))
+            if best < left[loc]:
+                left[loc], changed = best, True
+    return left
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_estimate_never_exceeds_the_moves_left_from_any_state(room, cell, seed):
+    # Packed tables, where objects at their goals box others in (the estimate's
+    # "must leave and come back" term): admissible everywhere, or A* is not exact.
+    options = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
+    inst = generate("R", 7, seed, cell.tabletop, options, room=room)
+    model = _model(room, cell, inst.objects, inst.start, inst.goal)
+    left = _cost_to_go(model)
+    assert any(model._stuck(loc) for loc in left)  # the term is exercised
+    for loc, moves_left in left.items():
+        assert model.lower_bound(loc) <= moves_left, loc
+
+
 def test_the_estimate_counts_a_buffer_per_cycle_of_objects_that_wait_for_each_other(room, cell):
     # A 3-cycle of footprints: one object must take a buffer; the estimate knows it.
     objects, start, goal = _boxed_three_cycle(0.01)
