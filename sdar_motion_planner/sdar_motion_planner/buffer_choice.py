@@ -6,9 +6,10 @@ from collections.abc import Mapping
 
 from sdar_task_planner.accounting import candidate_key
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
+from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
-from sdar_task_planner.order_search import buffer_keeps_order
+from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.sdar_t import SubTask
 
 from .grasps import fingers_clear, grasp_room
@@ -35,6 +36,39 @@ class BufferChoice(PlannerState):
             if j != oid
         )
         return (0.5 * (g.x + c.x), 0.5 * (g.y + c.y)) if free else (g.x, g.y)
+
+    def _buffers(
+        self,
+        oid: int,
+        remaining: Mapping[int, Pose2],
+        avoid: Mapping[int, Pose2],
+        extra: tuple[tuple[ObjectSpec, Pose2], ...],
+        goal: Mapping[int, Pose2],
+        near: tuple[float, float],
+        *,
+        count: int,
+        samples: int,
+    ) -> list[Pose2]:
+        """Up to ``count`` buffer poses for ``oid`` near ``near``, regraspable ones first.
+
+        ``remaining``: the objects left on the table, ``avoid``: the goals still to be
+        filled, ``extra``: where the other arm puts its object. See :func:`sample_buffers`
+        and :meth:`_regraspable`.
+        """
+        found = sample_buffers(
+            self.objects[oid],
+            objects=self.objects,
+            occupied=remaining,
+            avoid_goals=avoid,
+            limits=self.cell.tabletop,
+            near=near,
+            rng=self.rng,
+            count=count,
+            samples=samples,
+            extra_occupied=extra,
+            goal_margin=self._finger_room,
+        )
+        return self._regraspable(oid, found, remaining, extra, goal) if found else []
 
     def _regraspable(
         self,
@@ -91,18 +125,21 @@ class BufferChoice(PlannerState):
         )
         return good
 
-    def _keeping_order(self, candidate: SubTask, oid: int, targets: list[Pose2]) -> list[Pose2]:
+    def _keeping_order(
+        self, candidate: SubTask, oid: int, targets: list[Pose2]
+    ) -> tuple[list[Pose2], bool]:
         """The ``targets`` with which the step keeps the searched order's action count.
 
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
         that takes the last free grasp of an object the order moves later, or boxes the
-        buffered object in, costs actions (``buffer_pose`` in the metrics). All of
-        ``targets`` when none keeps the count, or when the candidate does not follow the
-        order anyway. At most ``buffer_candidates``.
+        buffered object in, costs actions (``buffer_pose`` in the metrics). At most
+        ``buffer_candidates`` of them, and True; all of ``targets`` (as many) and False
+        when none keeps the count; True when the candidate does not follow the order
+        anyway (nothing to keep).
         """
         count = self.options.buffer_candidates
         if self.order is None or candidate_key(candidate) not in self.keeping:
-            return targets[:count]
+            return targets[:count], True
         step = [
             (t.object_id, t.to_buffer)
             for t in (candidate.left, candidate.right)
@@ -110,8 +147,6 @@ class BufferChoice(PlannerState):
         ]
         room = grasp_room(self.cell)
         keep = [
-            p
-            for p in targets[: 2 * count]
-            if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
+            p for p in targets if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
         ]
-        return (keep or targets)[:count]
+        return (keep or targets)[:count], bool(keep)

@@ -11,7 +11,7 @@ from geometry_msgs.msg import Pose, Pose2D
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Pose2
 from sdar_task_planner.conversions import order_move_from_msg, sub_task_from_msg, sub_task_to_msg
-from sdar_task_planner.order_search import OrderMove
+from sdar_task_planner.order_model import OrderMove
 from sdar_task_planner.sdar_t import GripperAction, TaskPlan
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint

@@ -148,6 +148,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         room=GraspRoom(cell),
     )
     reference = grasp_room_reference(instance, cell)
+    dual_reference = grasp_room_reference(instance, cell, swaps=True)
     t0 = time.perf_counter()
     result = plan_instance(
         instance,
@@ -189,11 +190,15 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
         "action_lower_bound": m["action_lower_bound"],
         "single_arm_actions": m["single_arm_actions"],
         "single_arm_actions_grasp_room": reference,
+        "dual_arm_actions_grasp_room": dual_reference,
         "buffer_actions": m["buffer_actions"],
         "searched_actions": m["searched_actions"],
         "added_actions": m["added_actions"],
         "steps": m["steps"],
         "step_lower_bound": m["step_lower_bound"],
+        "step_lower_bound_grasp_room": step_lower_bound_grasp_room(
+            m["step_lower_bound"], dual_reference
+        ),
         "makespan_s": m["makespan_s"],
         "plan_time_s": round(wall, 4),
         "step_plan_times_s": m["step_plan_times_s"],
@@ -213,10 +218,11 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
 REFERENCE_BUDGET = 100_000
 
 
-def grasp_room_reference(instance: Any, cell: Any) -> int | None:
+def grasp_room_reference(instance: Any, cell: Any, *, swaps: bool = False) -> int | None:
     """The single-arm optimum with grasp room, None if not proven in the search budget.
 
-    See :func:`sdar_task_planner.order_search.single_arm_reference`.
+    ``swaps``: the fewest actions of two arms (2-cycles swapped) instead. See
+    :func:`sdar_task_planner.order_search.single_arm_reference`.
     """
     from sdar_task_planner.grasp_constraints import GraspRoom
     from sdar_task_planner.order_search import single_arm_reference
@@ -232,7 +238,19 @@ def grasp_room_reference(instance: Any, cell: Any) -> int | None:
         done=graph.done,
         footprint=graph.successors,
         budget=REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000,
+        swaps=swaps,
     )
+
+
+def step_lower_bound_grasp_room(step_lower_bound: int, dual_arm_actions: int | None) -> int:
+    """T_LB, or half the fewest dual-arm actions with grasp room where that is more.
+
+    T_LB counts footprints only; on a packed table the fingers' room forces buffers it
+    does not see, and no plan takes fewer steps than half its actions.
+    """
+    if dual_arm_actions is None:
+        return step_lower_bound
+    return max(step_lower_bound, -(-dual_arm_actions // 2))
 
 
 def explain_contacts(cell: Any, replayed: dict[str, Any]) -> None:
@@ -270,9 +288,11 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "action_lower_bound": 0,
         "single_arm_actions": 0,
         "single_arm_actions_grasp_room": None,
+        "dual_arm_actions_grasp_room": None,
         "buffer_actions": 0,
         "steps": 0,
         "step_lower_bound": 0,
+        "step_lower_bound_grasp_room": 0,
         "makespan_s": 0.0,
         "plan_time_s": round(wall, 4),
         "step_plan_times_s": [],
@@ -574,6 +594,10 @@ def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
             r["actions"] <= 1.1 * grasp_ref(r) for r in ok
         ),
         "steps_within_lower_bound_plus_1": sum(r["steps"] <= r["step_lower_bound"] + 1 for r in ok),
+        "steps_within_grasp_room_lower_bound_plus_1": sum(
+            r["steps"] <= r.get("step_lower_bound_grasp_room", r["step_lower_bound"]) + 1
+            for r in ok
+        ),
         # Over the solved plans whose session searched an order from the start table.
         "searched_actions": sum(r["searched_actions"] for r in searched),
         "actions": sum(r["actions"] for r in searched),
@@ -844,7 +868,9 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
             f"single-arm optimum n + |MFVS| on {f['actions_within_single_arm_optimum']}, ≤ the "
             f"single-arm optimum with grasp room on {f['actions_within_grasp_room_optimum']} "
             f"(≤ it + 10 % on {f['actions_within_grasp_room_optimum_plus_10pct']}); steps ≤ "
-            f"T_LB + 1 on {f['steps_within_lower_bound_plus_1']}."
+            f"T_LB + 1 on {f['steps_within_lower_bound_plus_1']} (≤ the step bound with grasp "
+            f"room + 1 on {f.get('steps_within_grasp_room_lower_bound_plus_1', '–')}: half "
+            "the fewest dual-arm actions, where that is more than T_LB)."
         )
         if f.get("added_actions"):
             why = ", ".join(f"{k} {v}" for k, v in f["added_actions"].items())

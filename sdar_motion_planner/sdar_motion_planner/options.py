@@ -12,7 +12,6 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 from sdar_task_planner.arrangement import Pose2
-from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
@@ -152,22 +151,19 @@ class OptionSelection(BufferChoice):
             oid = task.object_id
             if task.to_buffer:
                 extra = tuple((self.objects[o], p) for o, p in goal_targets)
-                targets = sample_buffers(
-                    self.objects[oid],
-                    objects=self.objects,
-                    occupied=remaining,
-                    avoid_goals={j: p for j, p in unfinished.items() if j != oid},
-                    limits=self.cell.tabletop,
-                    near=self._buffer_near(oid, current, goal),
-                    rng=self.rng,
-                    count=3 * self.options.buffer_candidates,
-                    extra_occupied=extra,
-                    goal_margin=self._finger_room,
-                )
+                avoid = {j: p for j, p in unfinished.items() if j != oid}
+                near = self._buffer_near(oid, current, goal)
+                count = self.options.buffer_candidates
+                where = (remaining, avoid, extra, goal, near)
+                targets = self._buffers(oid, *where, count=3 * count, samples=400)
                 if not targets:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
-                targets = self._regraspable(oid, targets, remaining, extra, goal)
-                targets = self._keeping_order(candidate, oid, targets)
+                targets, kept = self._keeping_order(candidate, oid, targets)
+                if not kept:
+                    # None of the nearest keeps the order's count: look further out once.
+                    wider = self._buffers(oid, *where, count=12 * count, samples=2000)
+                    wider, kept = self._keeping_order(candidate, oid, wider)
+                    targets = wider if kept else targets
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))

@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
-from sdar_task_planner.order_search import OrderState
+from sdar_task_planner.order_following import OrderState
 from sdar_task_planner.sdar_t import ARMS
 
 from .collision import CollisionScene

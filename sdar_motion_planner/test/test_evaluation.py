@@ -46,11 +46,17 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     assert sdar["actions"] >= sdar["action_lower_bound"] == 4
     # The single-arm reference with grasp room: the same 6 on this open table.
     assert sdar["single_arm_actions_grasp_room"] == 6
+    # Two arms swap both 2-cycles: 4 actions, so at least 2 steps (T_LB says 2 too).
+    assert sdar["dual_arm_actions_grasp_room"] == 4
+    assert sdar["step_lower_bound_grasp_room"] == max(sdar["step_lower_bound"], 2)
     floors = results["summary"]["floors"]
     assert floors["cases"] == floors["solved"] == 1
     assert floors["actions_within_single_arm_optimum"] == int(sdar["actions"] <= 6)
     assert floors["steps_within_lower_bound_plus_1"] == int(
         sdar["steps"] <= sdar["step_lower_bound"] + 1
+    )
+    assert floors["steps_within_grasp_room_lower_bound_plus_1"] == int(
+        sdar["steps"] <= sdar["step_lower_bound_grasp_room"] + 1
     )
     ratio = doc["summary"]["actions_ratio_baseline_over_sdar"]["D"]["mean"]
     assert ratio == round(baseline["actions"] / sdar["actions"], 3)

@@ -23,7 +23,7 @@ from sdar_interfaces.msg import TaskPlan as TaskPlanMsg
 
 from .arrangement import ObjectSpec, Pose2, Shape
 from .dependency_graph import DependencyGraph, GraphStructure
-from .order_search import OrderMove
+from .order_model import OrderMove
 from .sdar_t import ArmAction, ArmState, ArmTask, Gripper, Stage, SubTask, SubTaskKind, TaskPlan
 
 _SHAPES = {ObjectMsg.BOX: Shape.BOX, ObjectMsg.CYLINDER: Shape.CYLINDER}

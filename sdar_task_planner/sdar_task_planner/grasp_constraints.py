@@ -554,7 +554,7 @@ def buffer_interference(
 
     Counts the objects of ``table`` whose grasps where they lie, and the unfinished ones
     whose grasps at their goals, it blocks at least one of. 0 is what the order search
-    (:mod:`.order_search`) assumes of a buffer: free space, in nobody's way.
+    (:mod:`.order_model`) assumes of a buffer: free space, in nobody's way.
     """
     spec = objects[oid]
     done_set = set(done)

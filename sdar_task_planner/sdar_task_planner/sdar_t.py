@@ -31,15 +31,8 @@ from .dependency_graph import (
     classify,
 )
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
-from .order_search import (
-    OrderModel,
-    OrderMove,
-    OrderState,
-    keeps_count,
-    legal,
-    next_steps,
-    plan_order,
-)
+from .order_following import OrderState, keeps_count, next_steps, plan_order
+from .order_model import OrderModel, OrderMove, legal
 
 ARMS = ("left", "right")
 

@@ -12,15 +12,9 @@ from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
 from sdar_task_planner.bounds import compute_bounds
 from sdar_task_planner.generators import GeneratorOptions, generate
 from sdar_task_planner.grasp_constraints import GraspRoom
-from sdar_task_planner.order_search import (
-    GOAL,
-    OrderModel,
-    OrderMove,
-    buffer_keeps_order,
-    legal,
-    search_order,
-    single_arm_reference,
-)
+from sdar_task_planner.order_following import buffer_keeps_order
+from sdar_task_planner.order_model import GOAL, OrderModel, OrderMove, legal
+from sdar_task_planner.order_search import search_order, single_arm_reference
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order_from_moves
 from sdar_task_planner.task_only import plan_task_only
 
@@ -71,6 +65,11 @@ def test_a_two_cycle_is_one_swap_without_buffer(room, cell):
     order, optimal = search_order(model)
     assert optimal and [m.object_id for m in order] == [0, 1]
     assert not any(m.to_buffer for m in order) and order[0].swap_with == 1
+    # The references: one arm needs a buffer (3 actions), two arms swap (2).
+    graph = dependency_graph(objects, start, goal, TaskPlannerOptions(margin=0.01))
+    ref = {"done": graph.done, "footprint": graph.successors}
+    assert single_arm_reference(room, objects, start, goal, **ref) == 3
+    assert single_arm_reference(room, objects, start, goal, **ref, swaps=True) == 2
     opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
     res = plan_task_only(Instance("swap", "S", objects, start, goal), cell.tabletop, options=opts)
     assert res.success and res.actions == 2 and res.buffer_moves == 0
