@@ -165,11 +165,13 @@ class OrderModel:
     def lower_bound(self, loc: tuple[int, ...]) -> int:
         """Admissible estimate of the moves left from ``loc`` (A*'s heuristic).
 
-        One move per object not at its goal, plus one buffer move per cycle of a set of
-        disjoint cycles among the objects still at their current poses in :attr:`waits`:
-        in each cycle some object must leave for a buffer before the others can go to
-        their goals. The cycles are packed greedily, shortest first (any disjoint set is a
-        lower bound).
+        One move per object not at its goal; plus the moves that objects at their goals
+        force (:meth:`_boxed_in`); plus one buffer move per cycle of a set of disjoint
+        cycles among the objects still at their current poses in :attr:`waits` (in each
+        cycle some object must leave for a buffer before the others can go to their
+        goals), packed greedily, shortest first (any disjoint set is a lower bound). An
+        object that goes through a buffer for a regrasp is left out of the cycles (its
+        one extra move may be the cycle's).
         """
         cur = 0
         left = 0
@@ -178,39 +180,46 @@ class OrderModel:
                 left += 1
                 if v == CUR:
                     cur |= 1 << k
-        cur &= self.cyclic
+        forced, regrasping = self._boxed_in(loc)
+        cur &= self.cyclic & ~regrasping
         packed = self._packed.get(cur)
         if packed is None:
             packed = self._packed[cur] = self._pack_cycles(cur)
-        return left + packed + 2 * self._stuck(loc)
+        return left + packed + forced
 
-    def _stuck(self, loc: tuple[int, ...]) -> int:
-        """Objects at their goals that must leave and come back: a disjoint-set count.
+    def _boxed_in(self, loc: tuple[int, ...]) -> tuple[int, int]:
+        """Extra moves objects at their goals force, and who goes through a buffer for it.
 
-        An object not at its goal whose every grasp where it lies (or every grasp at its
-        goal) is blocked by some object already at its goal cannot move until one of those
-        leaves its goal (a buffer move and a goal move again; objects elsewhere move
-        anyway, and buffers block nothing). Such objects with pairwise disjoint sets of
-        blockers each cost two moves of distinct objects.
+        An object not at its goal whose every grasp at one end (where it lies, or its
+        goal) is blocked by objects already at their goals cannot move until one of those
+        leaves its goal and comes back: two moves. One that lies at its current pose and
+        has such grasps free at each end, but none at both, goes through a buffer (one
+        move more) unless one of them leaves (two). Objects elsewhere move anyway, and
+        buffers block nothing. Objects with pairwise disjoint sets of blockers each cost
+        that much of distinct objects; packed greedily, the two-move ones first. Returns
+        the moves and the bitmask of the regrasping objects counted.
         """
-        blockers = [who for who, _ in self._hard_blocks(loc) if who]
-        if not blockers:
-            return 0
-        blockers.sort(key=int.bit_count)
-        used, count = 0, 0
-        for who in blockers:
+        blocks = self._hard_blocks(loc)
+        if not blocks:
+            return 0, 0
+        blocks.sort(key=lambda b: (-b[1], b[0].bit_count()))
+        used = moves = regrasping = 0
+        for who, cost, k in blocks:
             if not who & used:
                 used |= who
-                count += 1
-        return count
+                moves += cost
+                if cost == 1:
+                    regrasping |= 1 << k
+        return moves, regrasping
 
-    def _hard_blocks(self, loc: tuple[int, ...]) -> list[tuple[int, int]]:
-        """Per object not at its goal: who at their goals block it, and how (see below).
+    def _hard_blocks(self, loc: tuple[int, ...]) -> list[tuple[int, int, int]]:
+        """Objects not at their goals that objects at their goals box in (see below).
 
-        ``(who, 0)`` when every grasp at one end (where it lies, or its goal) is blocked by
-        the objects ``who`` at their goals: it cannot move until one of them leaves.
-        ``(0, 1 << k)`` when each end has a grasp those leave free but no grasp is free
-        at both: k goes through a buffer (or one of them leaves). Others are left out.
+        ``(who, 2, k)`` when every grasp of k at one end (where it lies, or its goal) is
+        blocked by the objects ``who`` at their goals: it cannot move until one of them
+        leaves. ``(who, 1, k)`` when k lies at its current pose and each end has a grasp
+        those leave free but no grasp is free at both: k goes through a buffer (or one
+        of ``who`` leaves). Others are left out.
         """
         if self._by_goals is None:
             self._by_goals = [
@@ -224,11 +233,11 @@ class OrderModel:
                 sum(bit for per in ends for bit, _ in per) for ends in self._by_goals
             ]
         _, at_goal, _ = _sets(loc)
-        out: list[tuple[int, int]] = []
+        out: list[tuple[int, int, int]] = []
         for k, here in enumerate(loc):
             if here == GOAL or not self._by_goals_any[k] & at_goal:
                 continue
-            both = 0
+            both = every = 0
             for where in (CUR, GOAL) if here == CUR else (GOAL,):
                 hard = 0  # grasps with a blocker at its goal
                 who = 0
@@ -237,12 +246,13 @@ class OrderModel:
                         hard |= mask
                         who |= bit
                 if hard and not self.full[k] & ~hard:
-                    out.append((who, 0))
+                    out.append((who, 2, k))
                     break
                 both |= hard
+                every |= who
             else:
                 if here == CUR and both and not self.full[k] & ~both:
-                    out.append((0, 1 << k))
+                    out.append((every, 1, k))
         return out
 
     def _grasp_blockers(self) -> list[tuple[list[tuple[int, int]], list[tuple[int, int]]]]:
@@ -310,7 +320,7 @@ class OrderModel:
         Each goes through a buffer unless a neighbour leaves its goal: not admissible
         (one neighbour leaving can free several), so only a guide for weighted searches.
         """
-        return sum(1 for _, own in self._hard_blocks(loc) if own)
+        return sum(1 for _, cost, _ in self._hard_blocks(loc) if cost == 1)
 
     def _pack_cycles(self, nodes: int) -> int:
         count = 0

@@ -112,15 +112,17 @@ def _cost_to_go(model: OrderModel) -> dict[tuple[int, ...], float]:
     return left
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_the_estimate_never_exceeds_the_moves_left_from_any_state(room, cell, seed):
+@pytest.mark.parametrize("category", "RM")
+@pytest.mark.parametrize("seed", range(3))
+def test_the_estimate_never_exceeds_the_moves_left_from_any_state(room, cell, category, seed):
     # Packed tables, where objects at their goals box others in (the estimate's
-    # "must leave and come back" term): admissible everywhere, or A* is not exact.
+    # "must leave and come back" and "regrasp through a buffer" terms): admissible
+    # everywhere, or A* is not exact.
     options = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
-    inst = generate("R", 7, seed, cell.tabletop, options, room=room)
+    inst = generate(category, 7, seed, cell.tabletop, options, room=room)
     model = _model(room, cell, inst.objects, inst.start, inst.goal)
     left = _cost_to_go(model)
-    assert any(model._stuck(loc) for loc in left)  # the term is exercised
+    assert any(model._boxed_in(loc)[1] for loc in left)  # the regrasp term is exercised
     for loc, moves_left in left.items():
         assert model.lower_bound(loc) <= moves_left, loc
 
