@@ -62,7 +62,7 @@ def next_steps(
                 # Another order may keep the count from there: search once more.
                 researched += 1
                 again = search_order(
-                    model, budget=research_budget, start=after, bound=len(order) - 1
+                    model, budget=research_budget, start=after, bound=len(order) - 1, quick=True
                 )
                 keeps = again is not None and 2 + len(again[0]) <= len(order)
             apart = model.separation(a.object_id, b.object_id) >= separation
@@ -100,7 +100,7 @@ def keeps_count(
     if budget <= 0:
         return False
     bound = len(order) - len(moves) + 1
-    again = search_order(model, budget=budget, start=after, bound=bound)
+    again = search_order(model, budget=budget, start=after, bound=bound, quick=True)
     return again is not None and len(moves) + len(again[0]) <= len(order)
 
 

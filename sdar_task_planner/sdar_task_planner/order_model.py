@@ -173,21 +173,16 @@ class OrderModel:
         object that goes through a buffer for a regrasp is left out of the cycles (its
         one extra move may be the cycle's).
         """
-        cur = 0
-        left = 0
-        for k, v in enumerate(loc):
-            if v != GOAL:
-                left += 1
-                if v == CUR:
-                    cur |= 1 << k
-        forced, regrasping = self._boxed_in(loc)
+        cur, goal, _ = _sets(loc)
+        left = len(loc) - goal.bit_count()
+        forced, regrasping = self._boxed_in(loc, goal)
         cur &= self.cyclic & ~regrasping
         packed = self._packed.get(cur)
         if packed is None:
             packed = self._packed[cur] = self._pack_cycles(cur)
         return left + packed + forced
 
-    def _boxed_in(self, loc: tuple[int, ...]) -> tuple[int, int]:
+    def _boxed_in(self, loc: tuple[int, ...], at_goal: int | None = None) -> tuple[int, int]:
         """Extra moves objects at their goals force, and who goes through a buffer for it.
 
         An object not at its goal whose every grasp at one end (where it lies, or its
@@ -199,7 +194,7 @@ class OrderModel:
         that much of distinct objects; packed greedily, the two-move ones first. Returns
         the moves and the bitmask of the regrasping objects counted.
         """
-        blocks = self._hard_blocks(loc)
+        blocks = self._hard_blocks(loc, at_goal)
         if not blocks:
             return 0, 0
         blocks.sort(key=lambda b: (-b[1], b[0].bit_count()))
@@ -212,7 +207,9 @@ class OrderModel:
                     regrasping |= 1 << k
         return moves, regrasping
 
-    def _hard_blocks(self, loc: tuple[int, ...]) -> list[tuple[int, int, int]]:
+    def _hard_blocks(
+        self, loc: tuple[int, ...], at_goal: int | None = None
+    ) -> list[tuple[int, int, int]]:
         """Objects not at their goals that objects at their goals box in (see below).
 
         ``(who, 2, k)`` when every grasp of k at one end (where it lies, or its goal) is
@@ -232,7 +229,8 @@ class OrderModel:
             self._by_goals_any = [
                 sum(bit for per in ends for bit, _ in per) for ends in self._by_goals
             ]
-        _, at_goal, _ = _sets(loc)
+        if at_goal is None:
+            _, at_goal, _ = _sets(loc)
         out: list[tuple[int, int, int]] = []
         for k, here in enumerate(loc):
             if here == GOAL or not self._by_goals_any[k] & at_goal:
@@ -452,12 +450,13 @@ class OrderModel:
     ) -> list[tuple[OrderMove | tuple[OrderMove, OrderMove], tuple[int, ...]]]:
         """Legal single-arm moves from ``loc`` and the states they lead to."""
         out = []
+        sets = _sets(loc)
         for k, here in enumerate(loc):
             if here != GOAL and self.to_goal_grasps(k, loc, moved(loc, k, BUF)):
                 out.append((OrderMove(self.ids[k], False), moved(loc, k, GOAL)))
             if here == CUR and self.free(k, CUR, loc):
                 out.append((OrderMove(self.ids[k], True), moved(loc, k, BUF)))
-            elif here == GOAL and self.free(k, GOAL, loc) and self.harms(k, loc):
+            elif here == GOAL and self.free(k, GOAL, loc) and self._harms(k, *sets):
                 out.append((OrderMove(self.ids[k], True), moved(loc, k, BUF)))
         # Two-cycles: both lifted, placed crosswise (a dual-arm swap, no buffer).
         for k, m in self.swaps:
@@ -514,10 +513,19 @@ class OrderModel:
 
 def _sets(loc: tuple[int, ...]) -> tuple[int, int, int]:
     """Bitmasks of the objects at their current poses, at their goals, in buffers."""
-    out = [0, 0, 0]
-    for k, v in enumerate(loc):
-        out[v] |= 1 << k
-    return out[CUR], out[GOAL], out[BUF]
+    key = _SETS_KEY.get(loc)
+    if key is None:
+        out = [0, 0, 0]
+        for k, v in enumerate(loc):
+            out[v] |= 1 << k
+        key = (out[CUR], out[GOAL], out[BUF])
+        if len(_SETS_KEY) > 100_000:
+            _SETS_KEY.clear()
+        _SETS_KEY[loc] = key
+    return key
+
+
+_SETS_KEY: dict[tuple[int, ...], tuple[int, int, int]] = {}  # memo of _sets
 
 
 def moved(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:

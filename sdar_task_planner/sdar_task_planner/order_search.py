@@ -36,11 +36,13 @@ def search_order(
     start: tuple[int, ...] | None = None,
     bound: float = math.inf,
     exact_only: bool = False,
+    quick: bool = False,
 ) -> tuple[list[OrderMove], bool] | None:
     """Fewest single-arm moves found to bring every object to its goal.
 
-    Greedy best-first first (weight 16, then pure greedy if that runs out), once with
-    each guide of :data:`_GUIDES`: the shortest is an upper bound. When it is within
+    Greedy best-first first (weight 16), once with each guide of :data:`_GUIDES`,
+    sharing ``budget`` nodes (pure greedy, ``budget`` nodes, if none finds an order):
+    the shortest is an upper bound. When it is within
     :data:`CLOSE_GAP` of A*'s estimate or at most :data:`EXACT_UP_TO` objects are left
     to move, A* below it, ``budget`` nodes: its answer, or the greedy one when A*
     exhausts the space below, is optimal in the model (``(moves, True)``). Otherwise (and
@@ -49,20 +51,27 @@ def search_order(
     share (``(best, False)``). None when nothing was found.
     ``start``: another state of the model to search from (default its own); ``bound``:
     only orders of fewer moves are of interest; ``exact_only``: A* alone (None unless
-    it proves an optimum).
+    it proves an optimum); ``quick``: one greedy guide and no weighted passes (the
+    re-searches that ask whether a step keeps the count, several per step), with
+    ``budget`` scaled down above :data:`EXACT_UP_TO` objects left.
     """
     origin = model.start if start is None else start
     if exact_only:
         found, _, _ = _astar(model, budget, 1.0, origin, bound=bound)
         return (found, True) if found is not None else None
+    if quick:
+        # Nodes cost about in proportion to the objects left: the same work per re-search.
+        left_to_move = sum(1 for v in model.settle(origin)[0] if v != GOAL)
+        budget = max(50, budget * EXACT_UP_TO // max(EXACT_UP_TO, left_to_move))
     best: list[OrderMove] | None = None
-    for guide in _GUIDES:
-        for w in (16.0, 1000.0):
-            cap = bound if best is None else len(best)
-            found, _, _ = _astar(model, budget, w, origin, bound=cap, guide=guide)
-            if found is not None:
-                best = found
-                break
+    for guide in ("regrasp",) if quick else _GUIDES:
+        cap = bound if best is None else len(best)
+        share = budget if quick else max(budget // len(_GUIDES), 1)
+        found, _, _ = _astar(model, share, 16.0, origin, bound=cap, guide=guide)
+        if found is not None:
+            best = found
+    if best is None and not quick:
+        best, _, _ = _astar(model, budget, 1000.0, origin, bound=bound, guide="regrasp")
     settled, head = model.settle(origin)
     estimate = len(head) + model.lower_bound(settled)
     if best is not None and len(best) <= estimate:
@@ -75,7 +84,7 @@ def search_order(
             return found, True
         if exhausted and best is not None:
             return best, True
-    left = budget
+    left = 0 if quick else budget
     for w, guide in _PASSES:
         if left <= 0:
             break
