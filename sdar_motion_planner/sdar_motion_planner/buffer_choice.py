@@ -125,21 +125,21 @@ class BufferChoice(PlannerState):
         )
         return good
 
-    def _keeping_order(
-        self, candidate: SubTask, oid: int, targets: list[Pose2]
-    ) -> tuple[list[Pose2], bool]:
+    def _keeping_order(self, candidate: SubTask, oid: int, targets: list[Pose2]) -> list[Pose2]:
         """The ``targets`` with which the step keeps the searched order's action count.
 
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
         that takes the last free grasp of an object the order moves later, or boxes the
-        buffered object in, costs actions (``buffer_pose`` in the metrics). At most
-        ``buffer_candidates`` of them, and True; all of ``targets`` (as many) and False
-        when none keeps the count; True when the candidate does not follow the order
-        anyway (nothing to keep).
+        buffered object in, costs actions (``buffer_pose`` in the metrics). All of
+        ``targets`` when none keeps the count, or when the candidate does not follow the
+        order anyway. At most ``buffer_candidates``. (Sampling further out for a pose
+        that keeps the count was tried: on M30-s0 the far buffers kept it in the model,
+        which knows no reach, and the arms could not take the objects on from there —
+        two objects went goal → buffer → goal for 48 steps.)
         """
         count = self.options.buffer_candidates
         if self.order is None or candidate_key(candidate) not in self.keeping:
-            return targets[:count], True
+            return targets[:count]
         step = [
             (t.object_id, t.to_buffer)
             for t in (candidate.left, candidate.right)
@@ -149,4 +149,4 @@ class BufferChoice(PlannerState):
         keep = [
             p for p in targets if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
         ]
-        return (keep or targets)[:count], bool(keep)
+        return (keep or targets)[:count]

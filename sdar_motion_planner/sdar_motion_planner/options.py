@@ -158,12 +158,7 @@ class OptionSelection(BufferChoice):
                 targets = self._buffers(oid, *where, count=3 * count, samples=400)
                 if not targets:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
-                targets, kept = self._keeping_order(candidate, oid, targets)
-                if not kept:
-                    # None of the nearest keeps the order's count: look further out once.
-                    wider = self._buffers(oid, *where, count=12 * count, samples=2000)
-                    wider, kept = self._keeping_order(candidate, oid, wider)
-                    targets = wider if kept else targets
+                targets = self._keeping_order(candidate, oid, targets)
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))
