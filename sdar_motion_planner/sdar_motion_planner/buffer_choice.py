@@ -6,7 +6,6 @@ from collections.abc import Mapping
 
 from sdar_task_planner.accounting import candidate_key
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
-from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
 from sdar_task_planner.order_following import buffer_keeps_order
@@ -36,39 +35,6 @@ class BufferChoice(PlannerState):
             if j != oid
         )
         return (0.5 * (g.x + c.x), 0.5 * (g.y + c.y)) if free else (g.x, g.y)
-
-    def _buffers(
-        self,
-        oid: int,
-        remaining: Mapping[int, Pose2],
-        avoid: Mapping[int, Pose2],
-        extra: tuple[tuple[ObjectSpec, Pose2], ...],
-        goal: Mapping[int, Pose2],
-        near: tuple[float, float],
-        *,
-        count: int,
-        samples: int,
-    ) -> list[Pose2]:
-        """Up to ``count`` buffer poses for ``oid`` near ``near``, regraspable ones first.
-
-        ``remaining``: the objects left on the table, ``avoid``: the goals still to be
-        filled, ``extra``: where the other arm puts its object. See :func:`sample_buffers`
-        and :meth:`_regraspable`.
-        """
-        found = sample_buffers(
-            self.objects[oid],
-            objects=self.objects,
-            occupied=remaining,
-            avoid_goals=avoid,
-            limits=self.cell.tabletop,
-            near=near,
-            rng=self.rng,
-            count=count,
-            samples=samples,
-            extra_occupied=extra,
-            goal_margin=self._finger_room,
-        )
-        return self._regraspable(oid, found, remaining, extra, goal) if found else []
 
     def _regraspable(
         self,

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 from sdar_task_planner.arrangement import Pose2
+from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
@@ -151,13 +152,21 @@ class OptionSelection(BufferChoice):
             oid = task.object_id
             if task.to_buffer:
                 extra = tuple((self.objects[o], p) for o, p in goal_targets)
-                avoid = {j: p for j, p in unfinished.items() if j != oid}
-                near = self._buffer_near(oid, current, goal)
-                count = self.options.buffer_candidates
-                where = (remaining, avoid, extra, goal, near)
-                targets = self._buffers(oid, *where, count=3 * count, samples=400)
+                targets = sample_buffers(
+                    self.objects[oid],
+                    objects=self.objects,
+                    occupied=remaining,
+                    avoid_goals={j: p for j, p in unfinished.items() if j != oid},
+                    limits=self.cell.tabletop,
+                    near=self._buffer_near(oid, current, goal),
+                    rng=self.rng,
+                    count=3 * self.options.buffer_candidates,
+                    extra_occupied=extra,
+                    goal_margin=self._finger_room,
+                )
                 if not targets:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
+                targets = self._regraspable(oid, targets, remaining, extra, goal)
                 targets = self._keeping_order(candidate, oid, targets)
             else:
                 targets = [goal[oid]]

@@ -107,10 +107,7 @@ class OrderModel:
         self.waits = self._waits()
         self.cyclic = self._on_cycles()
         self._packed: dict[int, int] = {}
-        self._per_grasp: list[tuple[list[tuple[int, int]], list[tuple[int, int]]]] | None = None
-        self._harm_masks: list[tuple[int, int, int]] | None = None
-        self._by_goals: list[tuple[list[tuple[int, int]], ...]] | None = None
-        self._by_goals_any: list[int] = []
+        self._forget()
         self.block_mask = [sum(1 << m for m in b) for b in self.block]
         # Who each object at its goal blocks (for the "harmless move" and make-room tests).
         self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
@@ -119,6 +116,13 @@ class OrderModel:
                 for m, where_m, _ in self.masks[k][where]:
                     if where_m == GOAL:
                         self.blocks_at_goal[m].append((k, where))
+
+    def _forget(self) -> None:
+        """Drop what is derived from the masks (built on first use; :meth:`placed` changes them)."""
+        self._per_grasp: list[tuple[list[tuple[int, int]], list[tuple[int, int]]]] | None = None
+        self._harm_masks: list[tuple[int, int, int]] | None = None
+        self._by_goals: list[tuple[list[tuple[int, int]], ...]] | None = None
+        self._by_goals_any: list[int] = []
 
     def _waits(self) -> list[int]:
         """``waits[k]``: the objects that must move before k if both go straight to goal.
@@ -385,16 +389,12 @@ class OrderModel:
         at_goal = self.free(k, GOAL, place)
         return at_goal & self.free(k, pick[k], pick) if pick[k] != GOAL else at_goal
 
-    def harms(self, k: int, loc: tuple[int, ...]) -> bool:
+    def harms(self, k: int, cur: int, goal: int, buf: int) -> bool:
         """True when k at its goal blocks a grasp another object still needs.
 
         A grasp where an object lies matters while it lies there; a goal grasp matters
-        until the object is at its goal.
+        until the object is at its goal. The state as bitmasks (:func:`_sets`).
         """
-        return self._harms(k, *_sets(loc))
-
-    def _harms(self, k: int, cur: int, goal: int, buf: int) -> bool:
-        """:meth:`harms` with the state as bitmasks (:func:`_sets`)."""
         if self._harm_masks is None:
             masks = []
             for pairs in self.blocks_at_goal:
@@ -416,9 +416,7 @@ class OrderModel:
         buffer the motion layer found against the order, :func:`buffer_keeps_order`).
         """
         out = copy.copy(self)
-        out._per_grasp = None
-        out._harm_masks = None
-        out._by_goals = None
+        out._forget()
         k = self.index[oid]
         spec = objects[oid]
         out.masks = [tuple(list(per) for per in m) for m in self.masks]
@@ -456,7 +454,7 @@ class OrderModel:
                 out.append((OrderMove(self.ids[k], False), moved(loc, k, GOAL)))
             if here == CUR and self.free(k, CUR, loc):
                 out.append((OrderMove(self.ids[k], True), moved(loc, k, BUF)))
-            elif here == GOAL and self.free(k, GOAL, loc) and self._harms(k, *sets):
+            elif here == GOAL and self.free(k, GOAL, loc) and self.harms(k, *sets):
                 out.append((OrderMove(self.ids[k], True), moved(loc, k, BUF)))
         # Two-cycles: both lifted, placed crosswise (a dual-arm swap, no buffer).
         for k, m in self.swaps:
@@ -477,7 +475,7 @@ class OrderModel:
             for k, here in enumerate(loc):
                 if (
                     here != GOAL
-                    and not self._harms(k, cur, goal, buf)
+                    and not self.harms(k, cur, goal, buf)
                     and self.to_goal_grasps(k, loc, moved(loc, k, BUF))
                 ):
                     loc = moved(loc, k, GOAL)
@@ -513,19 +511,19 @@ class OrderModel:
 
 def _sets(loc: tuple[int, ...]) -> tuple[int, int, int]:
     """Bitmasks of the objects at their current poses, at their goals, in buffers."""
-    key = _SETS_KEY.get(loc)
+    key = _SETS_MEMO.get(loc)
     if key is None:
         out = [0, 0, 0]
         for k, v in enumerate(loc):
             out[v] |= 1 << k
         key = (out[CUR], out[GOAL], out[BUF])
-        if len(_SETS_KEY) > 100_000:
-            _SETS_KEY.clear()
-        _SETS_KEY[loc] = key
+        if len(_SETS_MEMO) > 100_000:
+            _SETS_MEMO.clear()
+        _SETS_MEMO[loc] = key
     return key
 
 
-_SETS_KEY: dict[tuple[int, ...], tuple[int, int, int]] = {}  # memo of _sets
+_SETS_MEMO: dict[tuple[int, ...], tuple[int, int, int]] = {}  # memo of _sets
 
 
 def moved(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:
