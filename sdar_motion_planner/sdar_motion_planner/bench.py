@@ -236,15 +236,23 @@ def run_bench(args: argparse.Namespace) -> int:
     """Dispatch ``sdar bench`` options."""
     limits = load_limits(args.cell)
     workers = args.workers or 2
-    if args.suite:
-        from .evaluation import METHODS, run_suite
+    if args.suite and args.instances:
+        raise ValueError("choose --suite NAME or --instances PATH..., not both")
+    if args.suite or args.instances:
+        from .evaluation import METHODS, file_cases, run_suite
 
         methods = tuple(m for m in (args.methods or "").split(",") if m) or tuple(METHODS)
         unknown = [m for m in methods if m not in METHODS]
         if unknown:
             raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")
+        cases = file_cases(args.instances, args.cell) if args.instances else None
         doc = run_suite(
-            args.suite, args.out, cell_file=args.cell, workers=args.workers, methods=methods
+            args.suite or "instances",
+            args.out,
+            cell_file=args.cell,
+            workers=args.workers,
+            methods=methods,
+            cases=cases,
         )
         s = doc["summary"]
         resumed = f", {doc['resumed']} resumed" if doc["resumed"] else ""
@@ -279,7 +287,9 @@ def run_bench(args: argparse.Namespace) -> int:
     elif args.task:
         out = task_bench(limits, args.seeds)
     else:
-        raise ValueError("choose a benchmark: --micro, --task, --motion or --suite NAME")
+        raise ValueError(
+            "choose a benchmark: --micro, --task, --motion, --suite NAME or --instances PATH..."
+        )
     if args.json:
         print(json.dumps(out, indent=2))
     else:

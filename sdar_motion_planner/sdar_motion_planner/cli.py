@@ -261,7 +261,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="the paper's study: SDAR, SDAR-T + plain MP, baseline TP + plain MP, "
         "baseline TP + SDAR-M; writes results.json, report.md and plots to --out",
     )
-    bench.add_argument("--out", type=Path, default=Path("out/bench"), help="--suite output")
+    bench.add_argument(
+        "--instances",
+        nargs="+",
+        metavar="PATH",
+        help="like --suite, on your own instance files (sdar-instance/1) or directories "
+        "of them; each case is named after its file",
+    )
+    bench.add_argument(
+        "--out", type=Path, default=Path("out/bench"), help="--suite/--instances output"
+    )
     bench.add_argument(
         "--methods",
         default=None,

@@ -66,17 +66,21 @@ class Case:
     """One instance of a suite: category, object count, seed and layout.
 
     ``dense``: the objects packed in one block at the slot spacing (generator options
-    :func:`generator_options`) instead of spread over the table.
+    :func:`generator_options`) instead of spread over the table. ``path``: an instance
+    file (``sdar-instance/1``) planned as it is instead of a generated table.
     """
 
     category: str
     n: int
     seed: int
     dense: bool = False
+    path: str = ""
 
     @property
     def name(self) -> str:
-        """``R10-s0`` style name (``R10-s0-dense`` for a packed table)."""
+        """``R10-s0`` style name (``R10-s0-dense`` for a packed table), a file's stem."""
+        if self.path:
+            return Path(self.path).stem
         return f"{self.category}{self.n}-s{self.seed}" + ("-dense" if self.dense else "")
 
 
@@ -120,6 +124,42 @@ def suite_cases(name: str) -> list[Case]:
     raise ValueError(f"unknown suite {name!r}: expected one of {', '.join(SUITES)}")
 
 
+INSTANCE_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def file_cases(paths: Iterable[str | Path], cell_file: str | Path) -> list[Case]:
+    """Cases from instance files, or from every instance file in a directory.
+
+    Each file is loaded and checked against the cell's table here, so a bad file is
+    named before any case runs. Raises ValueError for a bad file, a path that does not
+    exist, a directory without instance files, or two files with the same stem (the
+    case name).
+    """
+    from sdar_description.cell import load_cell
+    from sdar_task_planner.instance_io import load_instance
+
+    limits = load_cell(cell_file).tabletop
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix in INSTANCE_SUFFIXES)
+            if not found:
+                raise ValueError(f"{p}: no instance files (*.yaml, *.yml, *.json) in it")
+            files += found
+        elif p.exists():
+            files.append(p)
+        else:
+            raise ValueError(f"{p}: no such instance file or directory")
+    cases, names = [], {}
+    for f in files:
+        instance = load_instance(f, limits)
+        if f.stem in names:
+            raise ValueError(f"{f} and {names[f.stem]}: two instances named {f.stem!r}")
+        names[f.stem] = f
+        cases.append(Case(instance.category or "custom", len(instance.objects), 0, path=str(f)))
+    return cases
+
+
 def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[str, Any]:
     """Plan one instance with one method, check the plan and, if asked, replay it.
 
@@ -130,6 +170,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     from sdar_task_planner.baseline import baseline_next_step
     from sdar_task_planner.generators import generate
     from sdar_task_planner.grasp_constraints import GraspRoom
+    from sdar_task_planner.instance_io import load_instance
 
     from .sdar_m import MotionOptions
     from .tamp import plan_instance
@@ -139,14 +180,17 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     replay = bool(args[3]) if len(args) > 3 else True
     spec = METHODS[method]
     cell = load_cell(cell_file)
-    instance = generate(
-        case.category,
-        case.n,
-        case.seed,
-        cell.tabletop,
-        generator_options(case),
-        room=GraspRoom(cell),
-    )
+    if case.path:
+        instance = load_instance(case.path, cell.tabletop)
+    else:
+        instance = generate(
+            case.category,
+            case.n,
+            case.seed,
+            cell.tabletop,
+            generator_options(case),
+            room=GraspRoom(cell),
+        )
     reference = grasp_room_reference(instance, cell)
     dual_reference = grasp_room_reference(instance, cell, swaps=True)
     t0 = time.perf_counter()
@@ -723,7 +767,8 @@ def make_plots(rows: Sequence[dict[str, Any]], methods: Sequence[str], out: Path
     import matplotlib.pyplot as plt
 
     labels = [METHODS[m]["label"] for m in methods]
-    cases = sorted({r["case"] for r in rows}, key=lambda c: (c[0], int(c[1:].split("-")[0]), c))
+    cases = sorted({(r["category"], r["n"], r["case"]) for r in rows})
+    cases = [c for _, _, c in cases]
     by = {(r["case"], r["method"]): r for r in rows}
     files = []
 

@@ -105,3 +105,42 @@ def test_an_interrupted_suite_resumes_from_its_stream(tmp_path):
     # Other settings: nothing is resumed.
     doc = run_suite("unit", tmp_path, cases=cases, **{**kwargs, "replay": True})
     assert doc["resumed"] == 0 and len(doc["results"]) == 2
+
+
+def test_bench_runs_a_users_instance_files(tmp_path, capsys):
+    from sdar_description.cell import load_cell
+    from sdar_motion_planner.cli import main
+    from sdar_task_planner.generators import generate
+    from sdar_task_planner.instance_io import save_instance
+
+    tables = tmp_path / "tables"
+    tables.mkdir()
+    save_instance(generate("D", 4, 0, load_cell(CELL).tabletop), tables / "my-table.yaml")
+    (tables / "notes.txt").write_text("not an instance")  # ignored: not *.yaml/*.json
+    out = tmp_path / "out"
+    argv = ["bench", "--instances", str(tables), "--methods", "sdar", "--out", str(out)]
+    assert main(["--cell", str(CELL), *argv]) == 0
+    assert "SDAR: success 100 %" in capsys.readouterr().out
+    (row,) = json.loads((out / "results.json").read_text())["results"]
+    assert row["case"] == "my-table" and row["n"] == 4 and row["validate"] == "valid"
+    assert row["replay"]["holds"] and (out / "plans" / "my-table_sdar.json").is_file()
+
+
+def test_bench_names_a_bad_instance_file_before_running_anything(tmp_path, capsys):
+    from sdar_motion_planner.cli import main
+
+    bad = tmp_path / "overlap.yaml"
+    obj = {"shape": "cylinder", "size": [0.05, 0.05, 0.06], "goal": [0.1, 0.1, 0.0]}
+    objects = [{"id": k, "start": [0.01 * k, 0.0, 0.0], **obj} for k in (0, 1)]
+    bad.write_text(json.dumps({"format": "sdar-instance/1", "name": "o", "objects": objects}))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    out = str(tmp_path / "out")
+    for path, expected in (
+        (bad, "overlap.yaml: start: objects 0 and 1 overlap"),
+        (empty, "no instance files"),
+        (tmp_path / "missing.yaml", "no such instance file or directory"),
+    ):
+        code = main(["--cell", str(CELL), "bench", "--instances", str(path), "--out", out])
+        assert code == 1 and expected in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

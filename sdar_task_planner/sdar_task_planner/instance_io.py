@@ -13,7 +13,7 @@ from sdar_description.tabletop import TabletopLimits
 
 from .arrangement import Instance, ObjectSpec, Pose2, Shape
 from .atomic_io import write_text_atomic
-from .feasibility import check_arrangement, check_objects
+from .feasibility import InfeasibleError, check_arrangement, check_objects
 from .file_schemas import check_document, parse_yaml_or_json, read_text_input
 
 INSTANCE_FORMAT = "sdar-instance/1"
@@ -96,7 +96,10 @@ def load_instance(path: str | Path, limits: TabletopLimits | None = None) -> Ins
     check_document(data, INSTANCE_FORMAT, source=str(path))
     instance = instance_from_dict(data, source=str(path))
     if limits is not None:
-        validate_instance(instance, limits)
+        try:
+            validate_instance(instance, limits)
+        except InfeasibleError as err:
+            raise InfeasibleError(f"{path}: {err}") from None
     return instance
 
 
