@@ -123,6 +123,21 @@ class OrderModel:
         self._harm_masks: list[tuple[int, int, int]] | None = None
         self._by_goals: list[tuple[list[tuple[int, int]], ...]] | None = None
         self._by_goals_any: list[int] = []
+        # Per state: the estimate, the boxed-in objects, the unreached count and the
+        # settled state. A search asks several of them of every state it generates, and
+        # its passes generate many states again.
+        self._memo: dict[str, dict[tuple[int, ...], object]] = {
+            "lower_bound": {},
+            "hard_blocks": {},
+            "unreached": {},
+            "settle": {},
+        }
+
+    def _memo_of(self, name: str) -> dict[tuple[int, ...], object]:
+        memo = self._memo[name]
+        if len(memo) > _MEMO_SIZE:
+            memo.clear()
+        return memo
 
     def _waits(self) -> list[int]:
         """``waits[k]``: the objects that must move before k if both go straight to goal.
@@ -177,16 +192,21 @@ class OrderModel:
         object that goes through a buffer for a regrasp is left out of the cycles (its
         one extra move may be the cycle's).
         """
+        memo = self._memo_of("lower_bound")
+        hit = memo.get(loc)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
         cur, goal, _ = _sets(loc)
         left = len(loc) - goal.bit_count()
-        forced, regrasping = self._boxed_in(loc, goal)
+        forced, regrasping = self._boxed_in(loc)
         cur &= self.cyclic & ~regrasping
         packed = self._packed.get(cur)
         if packed is None:
             packed = self._packed[cur] = self._pack_cycles(cur)
-        return left + packed + forced
+        memo[loc] = out = left + packed + forced
+        return out
 
-    def _boxed_in(self, loc: tuple[int, ...], at_goal: int | None = None) -> tuple[int, int]:
+    def _boxed_in(self, loc: tuple[int, ...]) -> tuple[int, int]:
         """Extra moves objects at their goals force, and who goes through a buffer for it.
 
         An object not at its goal whose every grasp at one end (where it lies, or its
@@ -198,10 +218,10 @@ class OrderModel:
         that much of distinct objects; packed greedily, the two-move ones first. Returns
         the moves and the bitmask of the regrasping objects counted.
         """
-        blocks = self._hard_blocks(loc, at_goal)
+        blocks = self._hard_blocks(loc)
         if not blocks:
             return 0, 0
-        blocks.sort(key=lambda b: (-b[1], b[0].bit_count()))
+        blocks = sorted(blocks, key=lambda b: (-b[1], b[0].bit_count()))
         used = moves = regrasping = 0
         for who, cost, k in blocks:
             if not who & used:
@@ -211,9 +231,7 @@ class OrderModel:
                     regrasping |= 1 << k
         return moves, regrasping
 
-    def _hard_blocks(
-        self, loc: tuple[int, ...], at_goal: int | None = None
-    ) -> list[tuple[int, int, int]]:
+    def _hard_blocks(self, loc: tuple[int, ...]) -> tuple[tuple[int, int, int], ...]:
         """Objects not at their goals that objects at their goals box in (see below).
 
         ``(who, 2, k)`` when every grasp of k at one end (where it lies, or its goal) is
@@ -230,32 +248,53 @@ class OrderModel:
                 )
                 for k in range(len(self.ids))
             ]
-            self._by_goals_any = [
-                sum(bit for per in ends for bit, _ in per) for ends in self._by_goals
-            ]
-        if at_goal is None:
-            _, at_goal, _ = _sets(loc)
+            self._by_goals_any = []
+            for ends in self._by_goals:
+                near = 0  # an OR: the same neighbour may block both ends
+                for per in ends:
+                    for bit, _ in per:
+                        near |= bit
+                self._by_goals_any.append(near)
+            self._hard_memo: list[dict[int, tuple[int, int, int] | None]] = [{} for _ in self.ids]
+        memo = self._memo_of("hard_blocks")
+        hit = memo.get(loc)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
+        _, at_goal, _ = _sets(loc)
         out: list[tuple[int, int, int]] = []
+        per_object = self._hard_memo
         for k, here in enumerate(loc):
-            if here == GOAL or not self._by_goals_any[k] & at_goal:
+            if here == GOAL:
                 continue
-            both = every = 0
-            for where in (CUR, GOAL) if here == CUR else (GOAL,):
-                hard = 0  # grasps with a blocker at its goal
-                who = 0
-                for bit, mask in self._by_goals[k][where]:
-                    if bit & at_goal:
-                        hard |= mask
-                        who |= bit
-                if hard and not self.full[k] & ~hard:
-                    out.append((who, 2, k))
-                    break
-                both |= hard
-                every |= who
-            else:
-                if here == CUR and both and not self.full[k] & ~both:
-                    out.append((every, 1, k))
-        return out
+            near = self._by_goals_any[k] & at_goal
+            if not near:
+                continue
+            key = near << 1 | (here == CUR)  # k's answer depends on these only
+            entry = per_object[k].get(key, _MISSING)
+            if entry is _MISSING:
+                entry = per_object[k][key] = self._hard_block(k, here, at_goal)
+            if entry is not None:
+                out.append(entry)
+        memo[loc] = found = tuple(out)
+        return found
+
+    def _hard_block(self, k: int, here: int, at_goal: int) -> tuple[int, int, int] | None:
+        """:meth:`_hard_blocks`' entry for object k lying at ``here``, or None."""
+        both = every = 0
+        for where in (CUR, GOAL) if here == CUR else (GOAL,):
+            hard = 0  # grasps with a blocker at its goal
+            who = 0
+            for bit, mask in self._by_goals[k][where]:  # type: ignore[index]
+                if bit & at_goal:
+                    hard |= mask
+                    who |= bit
+            if hard and not self.full[k] & ~hard:
+                return (who, 2, k)
+            both |= hard
+            every |= who
+        if here == CUR and both and not self.full[k] & ~both:
+            return (every, 1, k)
+        return None
 
     def _grasp_blockers(self) -> list[tuple[list[tuple[int, int]], list[tuple[int, int]]]]:
         """Per object, per grasp: bitmasks of who blocks it ``(at their CUR, at their GOAL)``.
@@ -294,6 +333,10 @@ class OrderModel:
         already at their goals do block); every object it leaves out needs some buffer
         move first. A tie-break for the weighted searches: which buffer move opens most.
         """
+        memo = self._memo_of("unreached")
+        hit = memo.get(loc)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
         per_grasp = self._grasp_blockers()
         cur, goal, _ = _sets(loc)
         left = [k for k, v in enumerate(loc) if v != GOAL]
@@ -314,7 +357,8 @@ class OrderModel:
                 cur &= ~(1 << k)
                 changed = True
             left = still
-        return len(left)
+        memo[loc] = out = len(left)
+        return out
 
     def regrasps(self, loc: tuple[int, ...]) -> int:
         """Objects whose grasps free at their two ends (of those at goals) do not meet.
@@ -465,8 +509,13 @@ class OrderModel:
                     out.append(((a, b), moved(moved(loc, k, GOAL), m, GOAL)))
         return out
 
-    def settle(self, loc: tuple[int, ...]) -> tuple[tuple[int, ...], list[OrderMove]]:
-        """Apply harmless goal moves until none is left."""
+    def settle(self, loc: tuple[int, ...]) -> tuple[tuple[int, ...], tuple[OrderMove, ...]]:
+        """Apply harmless goal moves until none is left (the state and those moves)."""
+        memo = self._memo_of("settle")
+        hit = memo.get(loc)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
+        origin = loc
         applied: list[OrderMove] = []
         cur, goal, buf = _sets(loc)
         changed = True
@@ -483,7 +532,8 @@ class OrderModel:
                     cur, goal, buf = cur & ~bit, goal | bit, buf & ~bit
                     applied.append(OrderMove(self.ids[k], False))
                     changed = True
-        return loc, applied
+        memo[origin] = out = (loc, tuple(applied))
+        return out
 
     def separation(self, a: int, b: int) -> float:
         """Smallest distance [m] between a's and b's current and goal points."""
@@ -524,6 +574,8 @@ def _sets(loc: tuple[int, ...]) -> tuple[int, int, int]:
 
 
 _SETS_MEMO: dict[tuple[int, ...], tuple[int, int, int]] = {}  # memo of _sets
+_MEMO_SIZE = 200_000  # states per OrderModel memo (cleared when full)
+_MISSING = object()
 
 
 def moved(loc: tuple[int, ...], k: int, value: int) -> tuple[int, ...]:
