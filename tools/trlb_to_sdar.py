@@ -12,14 +12,18 @@ same density and size as start and goal. This script does the same and writes on
 
 The arrangement is scaled about the workspace centre so that a disc becomes a
 cylinder of ``--diameter`` (default 60 mm, inside the 2F-85's 85 mm with finger room),
-centred on the table; each cylinder is then made ``clearance`` (the cell's minimum
-gap) narrower, so discs that touch in TRLB stand exactly that gap apart and the
-blocking structure of the arrangement is kept. A scaled workspace larger than the
+centred on the table; each cylinder is then made ``--gap`` narrower (default: the
+cell's minimum gap between footprints), so discs that touch in TRLB stand exactly
+that gap apart. TRLB's discs are footprints only: at the minimum gap many of its
+arrangements leave the 2F-85's fingers no room around some object (``sdar plan``
+says INFEASIBLE, naming them); a wider gap keeps the start/goal overlaps and leaves
+the fingers more room. A scaled workspace larger than the
 cell's is an error naming the file (choose a smaller ``--diameter``).
 
 Usage::
 
     python tools/trlb_to_sdar.py ARRANGEMENT_DIR OUT_DIR [--pairs 10] [--diameter 0.06]
+        [--gap 0.004]
 
 pairs (0, 1), (2, 3), ... of the directory's arrangements (sorted by id).
 """
@@ -54,7 +58,7 @@ def _table(arr: dict, scale: float) -> list[list[float]]:
     return [[round((x - cx) * scale, 5), round((y - cy) * scale, 5), 0.0] for x, y in points]
 
 
-def convert(a: dict, b: dict, name: str, diameter: float, clearance: float, limits) -> dict:
+def convert(a: dict, b: dict, name: str, diameter: float, gap: float, limits) -> dict:
     """The instance with ``a`` as start and ``b`` as goal."""
     if a["number_of_objects"] != b["number_of_objects"] or a["Object_Radius"] != b["Object_Radius"]:
         raise SystemExit(f"{name}: the two arrangements differ in object count or radius")
@@ -65,7 +69,7 @@ def convert(a: dict, b: dict, name: str, diameter: float, clearance: float, limi
             f"{name}: scaled workspace {width:.3f} x {height:.3f} m exceeds the cell's "
             f"{limits[0]:.3f} x {limits[1]:.3f} m; choose a smaller --diameter"
         )
-    size = round(diameter - clearance, 5)
+    size = round(diameter - gap, 5)
     start, goal = _table(a, scale), _table(b, scale)
     return {
         "format": "sdar-instance/1",
@@ -85,10 +89,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out", type=Path, help="where the instance files go")
     parser.add_argument("--pairs", type=int, default=10, help="instances to write (default 10)")
     parser.add_argument("--diameter", type=float, default=0.06, help="disc diameter [m]")
+    parser.add_argument(
+        "--gap", type=float, default=None, help="gap of touching discs [m] (default: clearance)"
+    )
     parser.add_argument("--cell", type=Path, default=Path("config/cell.yaml"))
     args = parser.parse_args(argv)
     cell = yaml.safe_load(args.cell.read_text())
     ws, clearance = cell["workspace"], cell["objects"]["clearance"]
+    gap = clearance if args.gap is None else args.gap
+    if not clearance <= gap < args.diameter - cell["objects"]["min_grasp_width"]:
+        raise SystemExit(f"--gap {gap} must lie in [{clearance}, diameter - min grasp width)")
     limits = (ws["x"][1] - ws["x"][0], ws["y"][1] - ws["y"][0])
     arrs = _arrangements(args.arrangements)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         (ia, a), (ib, b) = arrs[2 * k], arrs[2 * k + 1]
         density = a["Workspace_Density"]
         name = f"trlb-D{density:g}-n{a['number_of_objects']}-{ia}-{ib}"
-        doc = convert(a, b, name, args.diameter, clearance, limits)
+        if gap != clearance:
+            name += f"-gap{round(gap * 1000)}"
+        doc = convert(a, b, name, args.diameter, gap, limits)
         (args.out / f"{name}.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
         print(args.out / f"{name}.yaml")
     return 0

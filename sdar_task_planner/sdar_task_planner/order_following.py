@@ -15,6 +15,7 @@ from .arrangement import ObjectSpec, Pose2
 from .grasp_constraints import GraspRoom
 from .order_model import BUF, CUR, GOAL, OrderModel, OrderMove, legal, moved
 from .order_search import search_order
+from .step_schedule import flatten, scheduled
 
 
 def next_steps(
@@ -184,6 +185,7 @@ def plan_order(
     objects straight to their goals; a table that followed the last order with buffer
     moves too takes what is left of it, when that is still legal with the buffers where
     they are. A session that follows its order searches again only where it left it.
+    The order comes as its fewest dual-arm steps do it (:mod:`.step_schedule`).
     """
     done = frozenset(done)
     key = _key(room, objects, current, goal, done)
@@ -200,6 +202,9 @@ def plan_order(
         if found is None:
             return None
         order, optimal = found
+    steps = scheduled(model, model.start, order)  # the same moves, the fewest steps
+    if steps is not None:
+        order = flatten(steps)
     answer = (model, model.start, order, optimal)
     _remember(key, answer)
     _LAST[base] = answer

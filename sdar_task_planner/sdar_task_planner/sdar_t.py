@@ -33,6 +33,7 @@ from .dependency_graph import (
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
 from .order_following import OrderState, keeps_count, next_steps, plan_order
 from .order_model import OrderModel, OrderMove, legal
+from .step_schedule import scheduled
 
 ARMS = ("left", "right")
 
@@ -455,7 +456,8 @@ def _ordered_candidates(
 ) -> tuple[list[SubTask], OrderState | None, int]:
     """The candidates with the steps that follow the searched fewest-actions order first.
 
-    Ranking: the peeling order's candidates that cost no action beyond the order; the
+    Ranking: the first step of the order's fewest-steps schedule (:mod:`.step_schedule`);
+    the peeling order's candidates that cost no action beyond the order; the
     order's pairs that keep its count; its next move alone, only when there is no such
     pair (a step more, no action more); the order's pairs that cost actions; the rest
     of ``peeled``. Returns the candidates, the order (None: none found) and how many
@@ -479,20 +481,14 @@ def _ordered_candidates(
     change: list[SubTask] = []
     alone: list[SubTask] = []
     for a, b, keeps in next_steps(model, loc, order):
-        ta = ArmTask.move(a.object_id, to_buffer=a.to_buffer)
         if b is None:
-            alone += single_candidates(ta, current, goal)
-            continue
-        tb = ArmTask.move(b.object_id, to_buffer=b.to_buffer)
-        if a.swap_with is not None:
-            kind = SubTaskKind.SWAP
-        elif a.to_buffer or b.to_buffer:
-            kind = SubTaskKind.CYCLE
-        elif b.object_id in succ.get(a.object_id, ()) or a.object_id in succ.get(b.object_id, ()):
-            kind = SubTaskKind.CHAIN
+            alone += _order_step(a, b, succ, current, goal)
         else:
-            kind = SubTaskKind.INDEPENDENT
-        (keep if keeps else change).extend(assign_arms(kind, ta, tb, current, goal))
+            (keep if keeps else change).extend(_order_step(a, b, succ, current, goal))
+    # The first of the fewest dual-arm steps that do the order's moves (they keep its
+    # count by construction), before anything else.
+    steps = scheduled(model, loc, order)
+    first = _order_step(*steps[0], succ, current, goal) if steps else []
 
     # The peeling order's candidates that cost no action beyond the searched order come
     # first (the peeling order pairs the arms as the paper does: fewest steps); the rest
@@ -513,9 +509,32 @@ def _ordered_candidates(
     # The order's next move alone comes last among the steps that keep the count: SDAR-M
     # tries the pairs before it, synchronously and then one arm after the other (a
     # sequential pair costs no step; a single object does).
-    keeping = _merge([*free, *keep, *alone], [], options.max_candidates)
+    keeping = _merge([*first, *free, *keep, *alone], [], options.max_candidates)
     out = _merge([*keeping, *change, *costly], [], options.max_candidates)
     return out, OrderState(model, loc, order), len(keeping)
+
+
+def _order_step(
+    a: OrderMove,
+    b: OrderMove | None,
+    succ: Mapping[int, Iterable[int]],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+) -> list[SubTask]:
+    """The candidates of one step of the searched order: one move, a pair or a swap."""
+    ta = ArmTask.move(a.object_id, to_buffer=a.to_buffer)
+    if b is None:
+        return single_candidates(ta, current, goal)
+    tb = ArmTask.move(b.object_id, to_buffer=b.to_buffer)
+    if a.swap_with is not None:
+        kind = SubTaskKind.SWAP
+    elif a.to_buffer or b.to_buffer:
+        kind = SubTaskKind.CYCLE
+    elif b.object_id in succ.get(a.object_id, ()) or a.object_id in succ.get(b.object_id, ()):
+        kind = SubTaskKind.CHAIN
+    else:
+        kind = SubTaskKind.INDEPENDENT
+    return assign_arms(kind, ta, tb, current, goal)
 
 
 def _merge(first: list[SubTask], then: list[SubTask], limit: int) -> list[SubTask]:

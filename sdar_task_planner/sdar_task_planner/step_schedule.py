@@ -1,0 +1,183 @@
+"""Which moves of a searched order share a dual-arm step: the fewest steps for its moves.
+
+The order search (:mod:`.order_search`) counts actions: one arm, one move after the
+other. Two arms do two moves per step when the moves can be one synchronous step
+(:meth:`.OrderModel.pair_ok`: both objects lifted before either is placed). Pairing
+the order's moves as they come leaves chains of single steps where one move waits
+for the one before it (on packed tables often three or four at the end). This module
+searches the interleavings of the same moves instead (each object's own moves keep
+their order) for the fewest steps: A* over how far each object has got, one or two
+moves per step, estimate half the moves left; among as many steps, fewer pairs whose
+objects come close (two arms reaching into one spot). The action count does not
+change: the moves are the order's.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Sequence
+
+from .order_model import BUF, GOAL, OrderModel, OrderMove, moved
+
+Step = tuple[OrderMove, OrderMove | None]
+
+# Expanded states per schedule: the search dives when pairs are plentiful (about one
+# state per step); a table where it does not finish keeps the order as it is.
+SCHEDULE_BUDGET = 400
+SEPARATION = 0.15  # [m] a pair's objects this far apart count as apart (next_steps' rule)
+
+
+def schedule(
+    model: OrderModel,
+    loc: tuple[int, ...],
+    order: Sequence[OrderMove],
+    *,
+    budget: int = SCHEDULE_BUDGET,
+) -> list[Step] | None:
+    """The fewest steps found that do ``order``'s moves from ``loc``; None over budget.
+
+    Each step is ``(a, b)`` (b None: one arm) in an order the moves are legal one after
+    the other too (a swap's halves: the swap), so the flattened steps
+    (:func:`flatten`) are again a legal order of the same length.
+    """
+    if not order:
+        return []
+    objs: list[int] = []
+    queues: dict[int, list[OrderMove]] = {}
+    for move in order:
+        k = model.index[move.object_id]
+        if k not in queues:
+            objs.append(k)
+            queues[k] = []
+        queues[k].append(move)
+    slot = {k: i for i, k in enumerate(objs)}
+    total = len(order)
+    start = (0,) * len(objs)
+    tie = itertools.count()
+    frontier = [(-(-total // 2), 0, 0, next(tie), start, loc, 0)]
+    best: dict[tuple[int, ...], tuple[int, int]] = {start: (0, 0)}
+    parent: dict[tuple[int, ...], tuple[tuple[int, ...], Step] | None] = {start: None}
+    expanded = 0
+    while frontier:
+        _, close, _, _, prog, here, steps = heapq.heappop(frontier)
+        if best.get(prog, (steps, close)) < (steps, close):
+            continue
+        done = sum(prog)
+        if done == total:
+            return _unwind(parent, prog)
+        expanded += 1
+        if expanded > budget:
+            return None
+        for step, after, near in _steps(model, here, objs, queues, prog, slot):
+            nxt = list(prog)
+            for move in step:
+                if move is not None:
+                    nxt[slot[model.index[move.object_id]]] += 1
+            key = tuple(nxt)
+            cost = (steps + 1, close + near)
+            if cost < best.get(key, (total + 1, 0)):
+                best[key] = cost
+                parent[key] = (prog, step)
+                left = total - sum(key)
+                f = cost[0] + -(-left // 2)
+                heapq.heappush(frontier, (f, cost[1], -sum(key), next(tie), key, after, cost[0]))
+    return None
+
+
+def _legal(model: OrderModel, move: OrderMove, loc: tuple[int, ...]) -> tuple[int, ...] | None:
+    """The state after ``move`` alone, None when it is not legal in ``loc``."""
+    k = model.index[move.object_id]
+    if move.to_buffer:
+        if loc[k] == BUF or not model.free(k, loc[k], loc):
+            return None
+        return moved(loc, k, BUF)
+    if loc[k] == GOAL or not model.to_goal_grasps(k, loc, moved(loc, k, BUF)):
+        return None
+    return moved(loc, k, GOAL)
+
+
+def _steps(model, loc, objs, queues, prog, slot):
+    """The steps from ``prog``: ``(step, state after, 1 if a pair whose objects come close)``."""
+    nexts = [queues[k][prog[i]] for i, k in enumerate(objs) if prog[i] < len(queues[k])]
+    singles: list[tuple[OrderMove, tuple[int, ...]]] = []
+    for move in nexts:
+        if move.swap_with is not None:
+            other = model.index[move.swap_with]
+            if move.object_id > move.swap_with or other not in slot:
+                continue
+            j = slot[other]
+            if prog[j] >= len(queues[other]) or queues[other][prog[j]].swap_with != move.object_id:
+                continue
+            partner = queues[other][prog[j]]
+            if model.pair_ok(move, partner, loc):
+                after = moved(moved(loc, model.index[move.object_id], GOAL), other, GOAL)
+                yield (move, partner), after, 0
+            continue
+        after = _legal(model, move, loc)
+        if after is not None:
+            singles.append((move, after))
+    seen: set[frozenset[int]] = set()
+    for a, after_a in singles:
+        for b in nexts:
+            if b.object_id == a.object_id or b.swap_with is not None:
+                continue
+            pair = frozenset((a.object_id, b.object_id))
+            if pair in seen:
+                continue
+            after = _legal(model, b, after_a)
+            if after is None or not model.pair_ok(a, b, loc):
+                continue
+            seen.add(pair)
+            near = model.separation(a.object_id, b.object_id) < SEPARATION
+            yield (a, b), after, int(near)
+    for a, after_a in singles:
+        yield (a, None), after_a, 0
+
+
+def _unwind(parent, prog) -> list[Step]:
+    out: list[Step] = []
+    while parent[prog] is not None:
+        prog, step = parent[prog]
+        out.append(step)
+    return out[::-1]
+
+
+def flatten(steps: Sequence[Step]) -> list[OrderMove]:
+    """The order the steps do, one move after the other."""
+    return [m for step in steps for m in step if m is not None]
+
+
+# Schedules found, per (model, state, moves left): a session that follows its schedule
+# finds the rest of it here at every step instead of searching again.
+_SCHEDULES: dict[tuple, tuple[OrderModel, list[Step]]] = {}
+_SCHEDULES_SIZE = 512
+
+
+def scheduled(
+    model: OrderModel, loc: tuple[int, ...], order: Sequence[OrderMove]
+) -> list[Step] | None:
+    """:func:`schedule`, remembered with every rest of it (what the steps leave to do).
+
+    Remembered under ``order`` and under the order the steps do (:func:`flatten`).
+    """
+    key = (id(model), loc, tuple(order))
+    hit = _SCHEDULES.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    steps = schedule(model, loc, order)
+    if steps is None:
+        return None
+    if len(_SCHEDULES) > _SCHEDULES_SIZE:
+        _SCHEDULES.clear()
+    _SCHEDULES[key] = (model, steps)
+    rest = flatten(steps)
+    _SCHEDULES[(id(model), loc, tuple(rest))] = (model, steps)  # the order it answers
+    for n, step in enumerate(steps):
+        for move in step:
+            if move is not None:
+                k = model.index[move.object_id]
+                loc = moved(loc, k, BUF if move.to_buffer else GOAL)
+        rest = rest[sum(m is not None for m in step) :]
+        _SCHEDULES[(id(model), loc, tuple(rest))] = (model, steps[n + 1 :])
+    return steps
