@@ -6,10 +6,11 @@ other. Two arms do two moves per step when the moves can be one synchronous step
 the order's moves as they come leaves chains of single steps where one move waits
 for the one before it (on packed tables often three or four at the end). This module
 searches the interleavings of the same moves instead (each object's own moves keep
-their order) for the fewest steps: A* over how far each object has got, one or two
-moves per step, estimate half the moves left; among as many steps, fewer pairs whose
-objects come close (two arms reaching into one spot). The action count does not
-change: the moves are the order's.
+their order) for the fewest steps: a greedy dive (pairs first), then A* over how far
+each object has got, one or two moves per step, estimate half the moves left; among
+as many steps, fewer pairs whose objects come close (two arms reaching into one spot).
+Each step of the dive keeps the rest of the order legal in its own sequence, so the
+dive meets no dead end. The action count does not change: the moves are the order's.
 """
 
 from __future__ import annotations
@@ -18,13 +19,15 @@ import heapq
 import itertools
 from collections.abc import Sequence
 
-from .order_model import BUF, GOAL, OrderModel, OrderMove, moved
+from .order_model import BUF, GOAL, OrderModel, OrderMove, legal, moved
 
 Step = tuple[OrderMove, OrderMove | None]
 
-# Expanded states per schedule: the search dives when pairs are plentiful (about one
-# state per step); a table where it does not finish keeps the order as it is.
+# Expanded states per search of a schedule (the dive, then A*): the dive takes about one
+# per step. A* only for orders of up to EXACT_UP_TO moves: above, 400 states cost
+# 0.3-0.8 s and rarely close the gap (M20-dense, R30, R40: the dive's count stays).
 SCHEDULE_BUDGET = 400
+EXACT_UP_TO = 30
 SEPARATION = 0.15  # [m] a pair's objects this far apart count as apart (next_steps' rule)
 
 
@@ -35,11 +38,14 @@ def schedule(
     *,
     budget: int = SCHEDULE_BUDGET,
 ) -> list[Step] | None:
-    """The fewest steps found that do ``order``'s moves from ``loc``; None over budget.
+    """The fewest steps found that do ``order``'s moves from ``loc``; None if none found.
 
-    Each step is ``(a, b)`` (b None: one arm) in an order the moves are legal one after
-    the other too (a swap's halves: the swap), so the flattened steps
-    (:func:`flatten`) are again a legal order of the same length.
+    First a greedy dive (pairs first, ``budget`` states), then, for at most
+    :data:`EXACT_UP_TO` moves, A* below its step count (``budget`` states more): A*'s
+    answer when it finishes, else the dive's. Each step
+    is ``(a, b)`` (b None: one arm) in an order the moves are legal one after the other
+    too (a swap's halves: the swap), so the flattened steps (:func:`flatten`) are again
+    a legal order of the same length.
     """
     if not order:
         return []
@@ -52,10 +58,33 @@ def schedule(
             queues[k] = []
         queues[k].append(move)
     slot = {k: i for i, k in enumerate(objs)}
-    total = len(order)
+    seen: dict[int, int] = {}
+    indexed = []  # (move, its object's slot, its place among that object's moves)
+    for move in order:
+        i = slot[model.index[move.object_id]]
+        indexed.append((move, i, seen.get(i, 0)))
+        seen[i] = seen.get(i, 0) + 1
+    problem = (model, objs, queues, slot, indexed)
+    dive = _search(problem, loc, budget, greedy=True, bound=len(order) + 1)
+    if dive is not None and len(dive) == -(-len(order) // 2):
+        return dive  # two moves in every step but an odd one: no fewer
+    if len(order) > EXACT_UP_TO:
+        return dive
+    exact = _search(problem, loc, budget, greedy=False, bound=len(dive) if dive else len(order) + 1)
+    return exact if exact is not None else dive
+
+
+def _search(problem, loc, budget: int, *, greedy: bool, bound: int) -> list[Step] | None:
+    """Best-first over how far each object has got: A* (``greedy``: moves left only).
+
+    Returns a schedule of fewer than ``bound`` steps, None when none is found within
+    ``budget`` expanded states.
+    """
+    model, objs, queues, slot, indexed = problem
+    total = len(indexed)
     start = (0,) * len(objs)
     tie = itertools.count()
-    frontier = [(-(-total // 2), 0, 0, next(tie), start, loc, 0)]
+    frontier = [(0, 0, 0, next(tie), start, loc, 0)]
     best: dict[tuple[int, ...], tuple[int, int]] = {start: (0, 0)}
     parent: dict[tuple[int, ...], tuple[tuple[int, ...], Step] | None] = {start: None}
     expanded = 0
@@ -63,9 +92,13 @@ def schedule(
         _, close, _, _, prog, here, steps = heapq.heappop(frontier)
         if best.get(prog, (steps, close)) < (steps, close):
             continue
-        done = sum(prog)
-        if done == total:
+        if sum(prog) == total:
             return _unwind(parent, prog)
+        # The dive keeps the moves left legal in the order's own sequence, so it meets
+        # no dead end (A* may leave that sequence). Checked when a state comes up: the
+        # state, so the answer, is the same whichever way the search got there.
+        if greedy and steps and not legal(model, here, [m for m, i, j in indexed if j >= prog[i]]):
+            continue
         expanded += 1
         if expanded > budget:
             return None
@@ -76,12 +109,14 @@ def schedule(
                     nxt[slot[model.index[move.object_id]]] += 1
             key = tuple(nxt)
             cost = (steps + 1, close + near)
-            if cost < best.get(key, (total + 1, 0)):
-                best[key] = cost
-                parent[key] = (prog, step)
-                left = total - sum(key)
-                f = cost[0] + -(-left // 2)
-                heapq.heappush(frontier, (f, cost[1], -sum(key), next(tie), key, after, cost[0]))
+            left = total - sum(key)
+            f = cost[0] + -(-left // 2)
+            if f >= bound or cost >= best.get(key, (total + 1, 0)):
+                continue
+            best[key] = cost
+            parent[key] = (prog, step)
+            first = left if greedy else f
+            heapq.heappush(frontier, (first, cost[1], -sum(key), next(tie), key, after, cost[0]))
     return None
 
 
