@@ -9,9 +9,12 @@ The measure of an arrangement (:class:`Measure`, compared lexicographically):
 
 :class:`ProgressMonitor` refuses a step that
 
-- returns the table to an arrangement it has already had, or
+- returns the table to an arrangement it has already had,
 - moves an object from a buffer to another buffer while the measure is no higher
-  than when the object was last put into a buffer.
+  than when the object was last put into a buffer, or
+- moves an object from its goal to a buffer again while the measure is no higher
+  than when it last left its goal (new buffer poses each time make no arrangement
+  repeat: seen as three objects taking turns at their goals for 30 steps).
 
 Before such a repeat the loop makes room instead (:func:`make_room_candidates`):
 it moves the neighbour whose removal frees a grasp of the object, chosen from the
@@ -47,6 +50,7 @@ class MoveRecord:
     object_id: int
     to_pose: Pose2
     to_buffer: bool
+    from_pose: Pose2 | None = None
 
 
 def measure(
@@ -84,11 +88,17 @@ class ProgressMonitor:
 
     Args:
         start: the arrangement the run starts from.
+        goal: the goal arrangement (without it, leaving a goal is not watched).
+        position_tol, angle_tol: when an object counts as at its goal [m], [rad].
     """
 
     start: Mapping[int, Pose2]
+    goal: Mapping[int, Pose2] | None = None
+    position_tol: float = 1e-3
+    angle_tol: float = 1e-2
     _seen: set[tuple[tuple[int, int, int, int], ...]] = field(default_factory=set)
     _buffered: dict[int, Measure] = field(default_factory=dict)
+    _left_goal: dict[int, Measure] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._seen.add(_arrangement_key(self.start))
@@ -106,16 +116,33 @@ class ProgressMonitor:
         if _arrangement_key(after) in self._seen:
             return "it returns the table to an arrangement it already had"
         for m in moves:
-            before = self._buffered.get(m.object_id)
-            if not m.to_buffer or before is None:
+            if not m.to_buffer:
                 continue
-            now = measure_of(after)
-            if not now > before:
-                return (
-                    f"it moves object {m.object_id} from a buffer to a buffer while the "
-                    f"measure stays at {now} (it was {before} when the object was buffered)"
-                )
+            before = self._buffered.get(m.object_id)
+            if before is not None:
+                now = measure_of(after)
+                if not now > before:
+                    return (
+                        f"it moves object {m.object_id} from a buffer to a buffer while the "
+                        f"measure stays at {now} (it was {before} when the object was buffered)"
+                    )
+            before = self._left_goal.get(m.object_id) if self._from_goal(m) else None
+            if before is not None:
+                now = measure_of(after)
+                if not now > before:
+                    return (
+                        f"it moves object {m.object_id} from its goal to a buffer again while "
+                        f"the measure stays at {now} (it was {before} when the object last "
+                        "left its goal)"
+                    )
         return None
+
+    def _from_goal(self, m: MoveRecord) -> bool:
+        if self.goal is None or m.from_pose is None or m.object_id not in self.goal:
+            return False
+        return m.from_pose.close_to(
+            self.goal[m.object_id], position_tol=self.position_tol, angle_tol=self.angle_tol
+        )
 
     def record(
         self,
@@ -130,6 +157,8 @@ class ProgressMonitor:
             if m.to_buffer:
                 now = now or measure_of(after)
                 self._buffered[m.object_id] = now
+                if self._from_goal(m):
+                    self._left_goal[m.object_id] = now
             else:
                 self._buffered.pop(m.object_id, None)
 

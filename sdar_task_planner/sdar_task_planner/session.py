@@ -15,8 +15,9 @@ is plugged in:
 The session owns what must be the same everywhere: the grasp-room feasibility check
 before planning (``INFEASIBLE`` naming the boxed-in objects), progress (the
 :class:`~.progress.ProgressMonitor` refuses a step that revisits an arrangement or
-moves an object buffer → buffer without the measure rising; before any repeat the
-neighbours that free a grasp are moved instead), and the plan metrics, defined once
+moves an object buffer → buffer, or goal → buffer a second time, without the measure
+rising; before any repeat the neighbours that free a grasp are moved instead, and
+they stay out of the way until the stuck object is at its goal), and the plan metrics, defined once
 in :func:`plan_metrics`.
 
 The loop is a coroutine so that the ROS action can await its service calls in it;
@@ -25,6 +26,7 @@ The loop is a coroutine so that the ROS action can await its service calls in it
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Coroutine, Mapping
@@ -47,11 +49,13 @@ from .plan_format import PlanStep
 from .progress import MoveRecord, ProgressMonitor, make_room_candidates, measure
 from .sdar_t import (
     ArmState,
+    ArmTask,
     GripperAction,
     TaskPlan,
     TaskPlannerOptions,
     dependency_graph,
     plan_next_step,
+    single_candidates,
 )
 
 _log = logging.getLogger(__name__)
@@ -76,6 +80,7 @@ class StepOutcome:
         passed: why the motion layer passed over candidates (their
             :func:`~.accounting.candidate_key` → one of ``PASS_REASONS``).
         payload: the motion layer's own form of the step, for the world to execute.
+        rescued_for: a make-room step's stuck objects (whose way it clears).
     """
 
     status: str
@@ -87,6 +92,7 @@ class StepOutcome:
     added: str | None = None
     passed: dict[Key, str] = field(default_factory=dict)
     payload: Any = None
+    rescued_for: tuple[int, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -96,7 +102,9 @@ class StepOutcome:
     def records(self) -> list[MoveRecord]:
         """The step's pick-and-places for the progress monitor."""
         assert self.step is not None
-        return [MoveRecord(m.object_id, m.to_pose, m.to_buffer) for m in self.step.moves]
+        return [
+            MoveRecord(m.object_id, m.to_pose, m.to_buffer, m.from_pose) for m in self.step.moves
+        ]
 
     def after(self, current: Mapping[int, Pose2]) -> dict[int, Pose2]:
         """The arrangement the step leaves (every object on the table)."""
@@ -303,7 +311,20 @@ class RearrangeSession:
                 check_grasp_room(room, objects, current, goal)
             except InfeasibleError as exc:
                 return finish("INFEASIBLE", str(exc))
-        monitor = ProgressMonitor(dict(current)) if room is not None else None
+        monitor = (
+            ProgressMonitor(
+                dict(current),
+                goal,
+                position_tol=options.position_tol,
+                angle_tol=options.angle_tol,
+            )
+            if room is not None
+            else None
+        )
+        # Stuck object -> the neighbours make-room steps moved out of its way: they stay
+        # out until it reaches its goal (else the order puts them back at once and the
+        # object is stuck again: seen as a 40-step livelock on a packed TRLB table).
+        held: dict[int, set[int]] = {}
         q = list(self.q_start)
         for index in range(self.max_steps):
             if self.world.cancelled():
@@ -325,6 +346,7 @@ class RearrangeSession:
                 return finish("SUCCEEDED", "")
             if task_plan.stuck:
                 return finish("INFEASIBLE", f"step {index}: {stuck_message(task_plan)}")
+            task_plan = _room_kept(task_plan, held, current, goal, options)
 
             def refusal(outcome: StepOutcome, before: dict[int, Pose2] = current) -> str | None:
                 if monitor is None or not outcome.ok:
@@ -357,6 +379,8 @@ class RearrangeSession:
             planned = outcome.after(current)
             if monitor is not None:
                 monitor.record(outcome.records(), planned, self._measure)
+            for i in outcome.rescued_for:
+                held.setdefault(i, set()).update(m.object_id for m in outcome.step.moves)
             elapsed = time.perf_counter() - t_plan
             tally.planning_s += elapsed
             times.append(outcome.step.plan_time_s)
@@ -438,7 +462,7 @@ class RearrangeSession:
         )
         if not alt.ok or accept(alt) is not None:
             return None
-        alt.added, alt.passed = ADDED_MAKE_ROOM, passed
+        alt.added, alt.passed, alt.rescued_for = ADDED_MAKE_ROOM, passed, tuple(stuck)
         return alt
 
     async def _make_room(
@@ -475,6 +499,38 @@ class RearrangeSession:
         _log.warning("let through once: %s", why)
         outcome.added = outcome.added or ADDED_EXCUSED
         return outcome, None
+
+
+def _room_kept(
+    task_plan: TaskPlan,
+    held: dict[int, set[int]],
+    current: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    options: TaskPlannerOptions,
+) -> TaskPlan:
+    """``task_plan`` without the candidates that put back what a make-room step moved.
+
+    ``held`` (updated here): stuck object → neighbours moved out of its way. An object
+    at its goal releases its neighbours. A candidate that moves a held neighbour to its
+    goal is left out; when none is left, the stuck objects' own goal moves are offered.
+    """
+    tol = {"position_tol": options.position_tol, "angle_tol": options.angle_tol}
+    for i in [i for i in held if current[i].close_to(goal[i], **tol)]:
+        del held[i]
+    out = set().union(*held.values()) - set(held) if held else set()
+    if not out:
+        return task_plan
+    kept = [
+        c
+        for c in task_plan.candidates
+        if not any(t.object_id in out and not t.to_buffer for t in (c.left, c.right))
+    ]
+    if len(kept) == len(task_plan.candidates):
+        return task_plan
+    if not kept:
+        kept = [s for i in sorted(held) for s in single_candidates(ArmTask.move(i), current, goal)]
+    keeping = sum(1 for c in task_plan.candidates[: task_plan.keeping] if c in kept)
+    return dataclasses.replace(task_plan, candidates=tuple(kept), keeping=keeping)
 
 
 def plan_metrics(

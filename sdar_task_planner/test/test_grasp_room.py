@@ -191,6 +191,27 @@ def test_progress_monitor_refuses_repeats():
     assert monitor.refusal(move, again, lambda _: Measure(1, 0)) is None
 
 
+def test_progress_monitor_refuses_leaving_a_goal_again_without_progress():
+    # The livelock the arrangement rule cannot see: an object leaves its goal for a new
+    # buffer pose each time, so no arrangement repeats.
+    goal = {0: Pose2(0.0, 0.0, 0.0), 1: Pose2(0.1, 0.0, 0.0)}
+    start = {0: goal[0], 1: Pose2(-0.1, 0.1, 0.0)}
+    monitor = ProgressMonitor(start, goal)
+    low = Measure(1, 0)
+    out = {**start, 0: Pose2(0.2, 0.2, 0.0)}
+    leave = [MoveRecord(0, out[0], True, goal[0])]
+    assert monitor.refusal(leave, out, lambda _: low) is None
+    monitor.record(leave, out, lambda _: low)
+    back = [MoveRecord(0, goal[0], False, out[0])]
+    monitor.record(back, start, lambda _: low)
+    out2 = {**start, 0: Pose2(-0.2, 0.2, 0.0)}  # another buffer: no arrangement repeats
+    again = [MoveRecord(0, out2[0], True, goal[0])]
+    why = monitor.refusal(again, out2, lambda _: low)
+    assert why is not None and "object 0 from its goal to a buffer again" in why
+    # With the table closer to the goal in between, it may leave again.
+    assert monitor.refusal(again, out2, lambda _: Measure(2, 0)) is None
+
+
 def test_pick_and_place_need_one_grasp_free_at_both_ends(room, cell):
     # 0's neighbour where it lies (1, along x) leaves only the grasps closing along y;
     # at its goal a neighbour (2, along y) leaves only those closing along x. The fingers

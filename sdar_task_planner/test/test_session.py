@@ -197,3 +197,28 @@ def test_a_stuck_step_moves_a_neighbour_out_of_the_way_first(cell, options):
     assert m["actions"] == m["searched_actions"] == 2 and m["added_actions"] == {}
     for oid, pose in result.final.items():
         assert pose.close_to(goal[oid], position_tol=1e-9, angle_tol=1e-9)
+
+
+def test_what_a_make_room_step_moved_stays_out_until_the_stuck_object_is_placed():
+    from sdar_task_planner.sdar_t import ArmTask, GripperAction, SubTask, SubTaskKind, TaskPlan
+    from sdar_task_planner.session import _room_kept
+
+    goal = {1: Pose2(0.0, 0.0, 0.0), 6: Pose2(0.06, 0.0, 0.0), 7: Pose2(-0.1, 0.1, 0.0)}
+    current = {1: Pose2(0.1, 0.2, 0.0), 6: Pose2(0.2, 0.2, 0.0), 7: Pose2(-0.2, 0.1, 0.0)}
+    idle = ArmTask.retract()
+
+    def single(oid: int) -> SubTask:
+        return SubTask(SubTaskKind.SINGLE, ArmTask.move(oid), idle)
+
+    plan = TaskPlan(
+        (single(6), single(7)), GripperAction.CLOSE, GripperAction.NONE, False, keeping=2
+    )
+    opts = TaskPlannerOptions()
+    held = {1: {6}}  # a make-room step moved 6 out of 1's way
+    kept = _room_kept(plan, held, current, goal, opts)
+    assert kept.candidates == (single(7),) and kept.keeping == 1  # 6 is not put back
+    only_six = replace(plan, candidates=(single(6),), keeping=1)
+    offered = _room_kept(only_six, held, current, goal, opts).candidates
+    assert {t.object_id for c in offered for t in (c.left, c.right) if t.object_id} == {1}
+    # Once 1 is at its goal, 6 may go back.
+    assert _room_kept(plan, held, {**current, 1: goal[1]}, goal, opts) is plan and not held
