@@ -334,6 +334,8 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "single_arm_actions_grasp_room": None,
         "dual_arm_actions_grasp_room": None,
         "buffer_actions": 0,
+        "searched_actions": None,
+        "added_actions": {},
         "steps": 0,
         "step_lower_bound": 0,
         "step_lower_bound_grasp_room": 0,

@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 
-from sdar_motion_planner.evaluation import METHODS, Case, run_suite, suite_cases
+from sdar_motion_planner.evaluation import METHODS, Case, run_case, run_suite, suite_cases
 
 CELL = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
 
@@ -79,6 +79,9 @@ def test_failing_and_hanging_cases_are_recorded_and_the_suite_goes_on(tmp_path):
     cases = [Case("X", 4, 0), Case("X", 5, 0)]  # "X": no such category, the cases raise
     doc = run_suite("unit", tmp_path / "a", cases=cases, **kwargs)
     assert [r["status"] for r in doc["results"]] == ["ERROR", "ERROR"]
+    ran = run_case((str(CELL), Case("D", 4, 0), "sdar", False))
+    for r in doc["results"]:  # a failed case's row has every field a run's row has
+        assert set(r) - {"traceback"} == set(ran) - {"_plan"}
     assert all("X" in r["message"] and r["wall_time_s"] > 0 for r in doc["results"])
     report = (tmp_path / "a" / "report.md").read_text()
     assert "X4-s0" in report and "X5-s0" in report
