@@ -28,6 +28,11 @@ Step = tuple[OrderMove, OrderMove | None]
 # 0.3-0.8 s and rarely close the gap (M20-dense, R30, R40: the dive's count stays).
 SCHEDULE_BUDGET = 400
 EXACT_UP_TO = 30
+# Orders longer than this keep their own sequence (SDAR-T pairs the moves as they come):
+# on R40 (56 moves) the schedule's sequence met buffers that broke the order by 30
+# actions where the searched sequence lost 12 (81 against 65 actions, 42 against 35
+# steps); up to 30 moves it saved steps everywhere measured (dense: 78 -> 73).
+SCHEDULE_UP_TO = 30
 SEPARATION = 0.15  # [m] a pair's objects this far apart count as apart (next_steps' rule)
 
 
@@ -194,8 +199,11 @@ def scheduled(
 ) -> list[Step] | None:
     """:func:`schedule`, remembered with every rest of it (what the steps leave to do).
 
-    Remembered under ``order`` and under the order the steps do (:func:`flatten`).
+    Remembered under ``order`` and under the order the steps do (:func:`flatten`). None
+    for an order of more than :data:`SCHEDULE_UP_TO` moves (it keeps its sequence).
     """
+    if len(order) > SCHEDULE_UP_TO:
+        return None
     key = (id(model), loc, tuple(order))
     hit = _SCHEDULES.get(key)
     if hit is not None and hit[0] is model:

@@ -108,3 +108,14 @@ def test_a_schedule_over_budget_is_none_and_an_empty_order_needs_no_step(room, c
     order, _ = search_order(model)
     assert schedule(model, model.start, order, budget=0) is None
     assert schedule(model, model.start, []) == []
+
+
+def test_a_long_order_keeps_its_own_sequence(room, cell):
+    from sdar_task_planner.step_schedule import SCHEDULE_UP_TO, scheduled
+
+    inst = generate("R", 30, 0, cell.tabletop, room=room)
+    model = _model(room, cell, inst)
+    order, _ = search_order(model)
+    assert len(order) > SCHEDULE_UP_TO
+    assert schedule(model, model.start, order) is not None  # it could, but is not asked
+    assert scheduled(model, model.start, order) is None
