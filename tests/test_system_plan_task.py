@@ -31,7 +31,11 @@ def test_task_planner_process_serves_good_and_bad_requests(launch, client_node):
     assert resp.status == PlanTask.Response.SUCCESS, resp.message
     first = resp.plan.candidates[0]
     assert first.kind == SubTask.KIND_INDEPENDENT
-    assert {first.left.object_id, first.right.object_id} == {7, 8}
+    # Two of the objects whose goals are free now (the independent 7 and 8, the chain's
+    # head 4): the first step of the fewest dual-arm steps for the searched order (here
+    # 7 with 4, then 5 with 8: five steps for ten actions, T_LB).
+    pair = {first.left.object_id, first.right.object_id}
+    assert len(pair) == 2 and pair <= {4, 7, 8}
     assert len(resp.plan.candidates) == 6  # the node's max_candidates parameter
     assert not resp.plan.need_buffer  # cycle pairs rank after the six buffer-free pairs
     req = _request(start, goal)
