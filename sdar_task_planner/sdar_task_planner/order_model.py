@@ -597,13 +597,21 @@ def legal(model: OrderModel, loc: tuple[int, ...], moves: list[OrderMove]) -> bo
             loc = moved(moved(loc, i, GOAL), model.index[move.swap_with], GOAL)
             k += 2
             continue
-        if move.to_buffer:
-            if loc[i] == BUF or not model.free(i, loc[i], loc):
-                return False
-            loc = moved(loc, i, BUF)
-        else:
-            if loc[i] == GOAL or not model.to_goal_grasps(i, loc, moved(loc, i, BUF)):
-                return False
-            loc = moved(loc, i, GOAL)
+        after = after_move(model, loc, move)
+        if after is None:
+            return False
+        loc = after
         k += 1
     return True
+
+
+def after_move(model: OrderModel, loc: tuple[int, ...], move: OrderMove) -> tuple[int, ...] | None:
+    """The state after one single-arm ``move`` from ``loc``; None when it is not legal."""
+    i = model.index[move.object_id]
+    if move.to_buffer:
+        if loc[i] == BUF or not model.free(i, loc[i], loc):
+            return None
+        return moved(loc, i, BUF)
+    if loc[i] == GOAL or not model.to_goal_grasps(i, loc, moved(loc, i, BUF)):
+        return None
+    return moved(loc, i, GOAL)

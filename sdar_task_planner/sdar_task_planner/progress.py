@@ -118,22 +118,18 @@ class ProgressMonitor:
         for m in moves:
             if not m.to_buffer:
                 continue
-            before = self._buffered.get(m.object_id)
-            if before is not None:
+            left_goal = self._left_goal.get(m.object_id) if self._from_goal(m) else None
+            for before, what, when in (
+                (self._buffered.get(m.object_id), "from a buffer to a buffer", "was buffered"),
+                (left_goal, "from its goal to a buffer again", "last left its goal"),
+            ):
+                if before is None:
+                    continue
                 now = measure_of(after)
                 if not now > before:
                     return (
-                        f"it moves object {m.object_id} from a buffer to a buffer while the "
-                        f"measure stays at {now} (it was {before} when the object was buffered)"
-                    )
-            before = self._left_goal.get(m.object_id) if self._from_goal(m) else None
-            if before is not None:
-                now = measure_of(after)
-                if not now > before:
-                    return (
-                        f"it moves object {m.object_id} from its goal to a buffer again while "
-                        f"the measure stays at {now} (it was {before} when the object last "
-                        "left its goal)"
+                        f"it moves object {m.object_id} {what} while the measure stays at "
+                        f"{now} (it was {before} when the object {when})"
                     )
         return None
 

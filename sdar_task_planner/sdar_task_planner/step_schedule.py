@@ -19,7 +19,7 @@ import heapq
 import itertools
 from collections.abc import Sequence
 
-from .order_model import BUF, GOAL, OrderModel, OrderMove, legal, moved
+from .order_model import BUF, GOAL, OrderModel, OrderMove, after_move, legal, moved
 
 Step = tuple[OrderMove, OrderMove | None]
 
@@ -125,18 +125,6 @@ def _search(problem, loc, budget: int, *, greedy: bool, bound: int) -> list[Step
     return None
 
 
-def _legal(model: OrderModel, move: OrderMove, loc: tuple[int, ...]) -> tuple[int, ...] | None:
-    """The state after ``move`` alone, None when it is not legal in ``loc``."""
-    k = model.index[move.object_id]
-    if move.to_buffer:
-        if loc[k] == BUF or not model.free(k, loc[k], loc):
-            return None
-        return moved(loc, k, BUF)
-    if loc[k] == GOAL or not model.to_goal_grasps(k, loc, moved(loc, k, BUF)):
-        return None
-    return moved(loc, k, GOAL)
-
-
 def _steps(model, loc, objs, queues, prog, slot):
     """The steps from ``prog``: ``(step, state after, 1 if a pair whose objects come close)``."""
     nexts = [queues[k][prog[i]] for i, k in enumerate(objs) if prog[i] < len(queues[k])]
@@ -154,7 +142,7 @@ def _steps(model, loc, objs, queues, prog, slot):
                 after = moved(moved(loc, model.index[move.object_id], GOAL), other, GOAL)
                 yield (move, partner), after, 0
             continue
-        after = _legal(model, move, loc)
+        after = after_move(model, loc, move)
         if after is not None:
             singles.append((move, after))
     seen: set[frozenset[int]] = set()
@@ -165,7 +153,7 @@ def _steps(model, loc, objs, queues, prog, slot):
             pair = frozenset((a.object_id, b.object_id))
             if pair in seen:
                 continue
-            after = _legal(model, b, after_a)
+            after = after_move(model, after_a, b)
             if after is None or not model.pair_ok(a, b, loc):
                 continue
             seen.add(pair)

@@ -8,7 +8,6 @@ from pathlib import Path
 import coal
 import numpy as np
 import pytest
-from sdar_description.cell import load_cell
 from sdar_description.grasp_room import (
     _WRIST3_IN_TOOL0,
     GraspDirection,
@@ -22,22 +21,12 @@ from sdar_description.grasp_room import (
 from sdar_description.gripper import knuckle_at, link_poses
 from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
 from sdar_task_planner.feasibility import InfeasibleError
-from sdar_task_planner.grasp_constraints import GraspRoom, analyse, check_grasp_room
+from sdar_task_planner.grasp_constraints import analyse, check_grasp_room
 from sdar_task_planner.progress import Measure, MoveRecord, ProgressMonitor
 from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
 from sdar_task_planner.task_only import plan_task_only
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell(REPO / "config" / "cell.yaml")
-
-
-@pytest.fixture(scope="module")
-def room(cell):
-    return GraspRoom(cell)
 
 
 def test_grasp_set_per_shape():

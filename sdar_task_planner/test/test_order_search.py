@@ -7,11 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sdar_description.cell import load_cell
 from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
 from sdar_task_planner.bounds import compute_bounds
 from sdar_task_planner.generators import GeneratorOptions, generate
-from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.order_model import GOAL, OrderModel, OrderMove, legal
 from sdar_task_planner.order_search import search_order, single_arm_reference
@@ -19,16 +17,6 @@ from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order
 from sdar_task_planner.task_only import plan_task_only
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell(REPO / "config" / "cell.yaml")
-
-
-@pytest.fixture(scope="module")
-def room(cell):
-    return GraspRoom(cell)
 
 
 def _model(room, cell, objects, start, goal) -> OrderModel:

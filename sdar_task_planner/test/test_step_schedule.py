@@ -7,9 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sdar_description.cell import load_cell
 from sdar_task_planner.generators import GeneratorOptions, generate
-from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.order_model import BUF, GOAL, OrderModel, legal, moved
 from sdar_task_planner.order_search import search_order
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
@@ -18,16 +16,6 @@ from sdar_task_planner.task_only import plan_task_only
 
 REPO = Path(__file__).resolve().parents[2]
 PACKED = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
-
-
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell(REPO / "config" / "cell.yaml")
-
-
-@pytest.fixture(scope="module")
-def room(cell):
-    return GraspRoom(cell)
 
 
 def _model(room, cell, inst) -> OrderModel:
