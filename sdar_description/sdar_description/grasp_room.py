@@ -1,4 +1,4 @@
-"""Grasp room: the grasp set of an object and whether the open 2F-85 fits beside its neighbours.
+"""Grasp room: the grasp set of an object and whether the 2F-85 fits beside its neighbours.
 
 One grasp-set definition for the task planner (SDAR-T's grasp-room dependencies), the
 motion planner (:func:`sdar_motion_planner.grasps.sample_grasps`), the generators and
@@ -12,9 +12,10 @@ A *top-down* grasp (approach angle 0) of an object puts the pinch point (midway 
 the pad centres at the object's width) on the object's vertical axis at
 :func:`grasp_height`, the tool's z axis pointing down and its y axis (the closing axis)
 along the closing direction. The room test places every fitted gripper primitive
-(``cell.collision`` of the 2F-85 links at the pre-grasp opening, via
-:func:`sdar_description.gripper.link_poses`, plus ``wrist_3_link``, which is rigid in
-tool0) there and asks Coal whether any touches a neighbour's full box/cylinder.
+(``cell.collision`` of the 2F-85 links, via :func:`sdar_description.gripper.link_poses`,
+plus ``wrist_3_link``, which is rigid in tool0) there, at the pre-grasp opening and
+closed on the object (:func:`grasp_openings`), and asks Coal whether any touches a
+neighbour's full box/cylinder.
 ``wrist_2_link`` is left out: its pose depends on the last wrist joint, i.e. on IK.
 
 ROS-free and independent of the task planner's types: shapes are ``"box"`` or
@@ -214,7 +215,7 @@ def tool0_at_grasp(
 
 @dataclass(frozen=True)
 class GripperShape:
-    """The open 2F-85 (and wrist_3) as Coal primitives in tool0, at one opening.
+    """The 2F-85 (and wrist_3) as Coal primitives in tool0, at one opening.
 
     Attributes:
         geometries: Coal shapes.
@@ -297,6 +298,18 @@ def _solid(shape: str, size: Sequence[float]) -> coal.CollisionGeometry:
 _SOLID_CACHE: dict[tuple[str, tuple[float, ...]], coal.CollisionGeometry] = {}
 
 
+def grasp_openings(cell: Cell, width: float) -> tuple[float, float]:
+    """The finger openings [m] of a grasp of ``width`` [m]: pre-grasp, and closed on it.
+
+    The fingers approach and release at :func:`pregrasp_opening` and hold the object
+    closed on ``width``; the 2F-85's linkage takes other space at each (its inner
+    knuckles swing down and out as the pads close), so a grasp has room only where both
+    are clear. The motion layer checks the same two openings (open at pick and place,
+    closed while the object is held).
+    """
+    return pregrasp_opening(cell, width), min(float(width), cell.gripper.max_opening)
+
+
 def gripper_hits(
     cell: Cell,
     *,
@@ -309,19 +322,18 @@ def gripper_hits(
     wrist: bool = True,
     clearance: float = 0.0,
 ) -> bool:
-    """Whether the 2F-85, open for a top-down grasp of one object, touches another.
+    """Whether the 2F-85 at a top-down grasp of one object touches another.
 
     Args:
         size, pose: the grasped object ((3,) [m], (x, y, theta) [m, rad]).
-        direction: the grasp (closing direction, width); the fingers are open to
-            :func:`pregrasp_opening`.
+        direction: the grasp (closing direction, width); the fingers are tested at both
+            :func:`grasp_openings` (open to approach and release, closed on the object).
         other_shape, other_size, other_pose: the neighbour (``"box"``/``"cylinder"``),
             a full-height solid standing on the table.
         wrist: include ``wrist_3_link``.
         clearance: [m] closer than this counts as touching.
     """
     tool0 = tool0_at_grasp(cell, pose, float(size[2]), direction)
-    grip = gripper_shape(cell, pregrasp_opening(cell, direction.width), wrist=wrist)
     if other_shape == "cylinder":
         other_r = 0.5 * float(other_size[0])
     else:
@@ -332,29 +344,36 @@ def gripper_hits(
     rx = tool0[0, 0] * dx + tool0[1, 0] * dy
     ry = tool0[0, 1] * dx + tool0[1, 1] * dy
     z0 = tool0[2, 3]
-    if math.hypot(rx, ry) > grip.reach_xy + other_r + clearance or z0 - grip.depth > h + clearance:
-        return False
-    c, r = grip.centres, grip.radii + clearance
-    near = (np.hypot(c[:, 0] - rx, c[:, 1] - ry) <= r + other_r) & (c[:, 2] + r >= z0 - h)
-    if not near.any():
-        return False
-    key = (other_shape, tuple(round(float(v), 9) for v in other_size))
-    solid = _SOLID_CACHE.get(key)
-    if solid is None:
-        solid = _SOLID_CACHE.setdefault(key, _solid(other_shape, other_size))
-    # Neighbour's pose in tool0: tool0^T (R_z(theta), centre at half height).
-    rel = np.eye(4)
-    ct, st = math.cos(float(other_pose[2])), math.sin(float(other_pose[2]))
-    world = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
-    rel[:3, :3] = tool0[:3, :3].T @ world
-    rel[:3, 3] = [rx, ry, z0 - 0.5 * h]
-    solid_tf = _coal_tf(rel)
-    req, res = coal.CollisionRequest(), coal.CollisionResult()
-    req.security_margin = clearance
-    for k in np.flatnonzero(near):
-        res.clear()
-        if coal.collide(grip.geometries[k], grip.placements[k], solid, solid_tf, req, res):
-            return True
+    solid_tf = None
+    for opening in grasp_openings(cell, direction.width):
+        grip = gripper_shape(cell, opening, wrist=wrist)
+        if (
+            math.hypot(rx, ry) > grip.reach_xy + other_r + clearance
+            or z0 - grip.depth > h + clearance
+        ):
+            continue
+        c, r = grip.centres, grip.radii + clearance
+        near = (np.hypot(c[:, 0] - rx, c[:, 1] - ry) <= r + other_r) & (c[:, 2] + r >= z0 - h)
+        if not near.any():
+            continue
+        key = (other_shape, tuple(round(float(v), 9) for v in other_size))
+        solid = _SOLID_CACHE.get(key)
+        if solid is None:
+            solid = _SOLID_CACHE.setdefault(key, _solid(other_shape, other_size))
+        if solid_tf is None:
+            # Neighbour's pose in tool0: tool0^T (R_z(theta), centre at half height).
+            rel = np.eye(4)
+            ct, st = math.cos(float(other_pose[2])), math.sin(float(other_pose[2]))
+            world = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
+            rel[:3, :3] = tool0[:3, :3].T @ world
+            rel[:3, 3] = [rx, ry, z0 - 0.5 * h]
+            solid_tf = _coal_tf(rel)
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        req.security_margin = clearance
+        for k in np.flatnonzero(near):
+            res.clear()
+            if coal.collide(grip.geometries[k], grip.placements[k], solid, solid_tf, req, res):
+                return True
     return False
 
 

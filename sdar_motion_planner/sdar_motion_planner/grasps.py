@@ -158,9 +158,9 @@ def fingers_clear(
     """True when no neighbour blocks the grasp's closing direction (the grasp-room model).
 
     The task planner's model (:class:`~sdar_task_planner.grasp_constraints.GraspRoom`:
-    the open 2F-85 and wrist 3, top-down at the pre-grasp opening, against each
-    neighbour's solid, in Coal), so that SDAR-M and SDAR-T agree on which grasps have
-    room. A quick filter before the exact 3-D check of the whole arm; a 2-D footprint
+    the 2F-85 and wrist 3, top-down, open to the pre-grasp opening and closed on the
+    object, against each neighbour's solid, in Coal), so that SDAR-M and SDAR-T agree
+    on which grasps have room. A quick filter before the exact 3-D check of the whole arm; a 2-D footprint
     test that ignored heights refused grasps above shorter neighbours that SDAR-T
     counted on, and the two layers livelocked.
     """

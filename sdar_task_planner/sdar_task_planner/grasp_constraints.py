@@ -1,8 +1,9 @@
-"""Grasp-room constraints of a rearrangement: which objects the open fingers need gone.
+"""Grasp-room constraints of a rearrangement: which objects the fingers need gone.
 
-The geometry (grasp set, the 2F-85 at its pre-grasp opening, Coal) is
-:mod:`sdar_description.grasp_room`; this module asks it about task-planner objects,
-caches the answers by pose, and turns them into the constraints SDAR-T plans with:
+The geometry (grasp set, the 2F-85 open to its pre-grasp opening and closed on the
+object, Coal) is :mod:`sdar_description.grasp_room`; this module asks it about
+task-planner objects, caches the answers by pose, and turns them into the constraints
+SDAR-T plans with:
 
 - *pick room*: an object none of whose grasps at its current pose is free of the
   objects now on the table waits for the blockers of its least-blocked grasp;
@@ -28,9 +29,9 @@ from sdar_description.grasp_room import (
     GRASP_CLEARANCE,
     GraspDirection,
     grasp_directions,
+    grasp_openings,
     gripper_hits,
     gripper_shape,
-    pregrasp_opening,
 )
 
 from .arrangement import ObjectSpec, Pose2
@@ -76,8 +77,9 @@ class GraspRoom:
             off = self.cell.gripper.tcp_offset
             hit = max(
                 (
-                    gripper_shape(self.cell, pregrasp_opening(self.cell, d.width), wrist=self.wrist)
+                    gripper_shape(self.cell, opening, wrist=self.wrist)
                     for d in self.grasps(spec)
+                    for opening in grasp_openings(self.cell, d.width)
                 ),
                 key=lambda s: s.reach_xy,
                 default=None,
@@ -494,8 +496,9 @@ def check_grasp_room(
         _, stuck = _peel(room, objects, poses)
         if stuck:
             raise InfeasibleError(
-                f"objects {sorted(stuck)} are boxed in at their {name} poses: the open "
-                f"gripper collides with a neighbour in every grasp, whatever the order — "
+                f"objects {sorted(stuck)} are boxed in at their {name} poses: the gripper "
+                f"(open to grasp or closed on the object) collides with a neighbour in every "
+                f"grasp, whatever the order — "
                 f"{_describe(stuck, objects)}"
             )
 

@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from sdar_description.grasp_room import (
     _WRIST3_IN_TOOL0,
+    GRASP_CLEARANCE,
     GraspDirection,
     _coal_primitive,
     _coal_tf,
     grasp_directions,
+    grasp_openings,
     gripper_hits,
     pregrasp_opening,
     tool0_at_grasp,
@@ -45,11 +47,23 @@ def test_grasp_set_per_shape():
         grasp_directions("sphere", (0.05, 0.05, 0.05), max_width=0.08)
 
 
-def _reference_hits(cell, size, pose, direction, other_shape, other_size, other_pose) -> bool:
-    """Every primitive against the neighbour with Coal, no filters, poses in the table frame."""
+def _reference_hits(
+    cell, size, pose, direction, other_shape, other_size, other_pose, opening=None, clearance=0.0
+) -> bool:
+    """Every primitive against the neighbour with Coal, no filters, poses in the table frame.
+
+    The fingers at ``opening`` [m]; by default at each of the grasp's two openings.
+    """
+    if opening is None:
+        return any(
+            _reference_hits(
+                cell, size, pose, direction, other_shape, other_size, other_pose, o, clearance
+            )
+            for o in grasp_openings(cell, direction.width)
+        )
     tool0 = tool0_at_grasp(cell, pose, size[2], direction)
     g = cell.gripper
-    poses = link_poses(g.raw, knuckle_at(g.raw, pregrasp_opening(cell, direction.width)))
+    poses = link_poses(g.raw, knuckle_at(g.raw, opening))
     poses["wrist_3_link"] = _WRIST3_IN_TOOL0
     if other_shape == "cylinder":
         solid = coal.Cylinder(0.5 * other_size[0], other_size[2])
@@ -62,15 +76,9 @@ def _reference_hits(cell, size, pose, direction, other_shape, other_size, other_
     for link, pose_l in poses.items():
         for prim in cell.collision.get(link, ()):
             geom, local = _coal_primitive(np.asarray(prim, dtype=float))
-            res = coal.CollisionResult()
-            coal.collide(
-                geom,
-                _coal_tf(tool0 @ pose_l @ local),
-                solid,
-                _coal_tf(t),
-                coal.CollisionRequest(),
-                res,
-            )
+            res, req = coal.CollisionResult(), coal.CollisionRequest()
+            req.security_margin = clearance
+            coal.collide(geom, _coal_tf(tool0 @ pose_l @ local), solid, _coal_tf(t), req, res)
             if res.isCollision():
                 return True
     return False
@@ -102,6 +110,32 @@ def test_gripper_hits_matches_unfiltered_reference(cell):
         assert fast == _reference_hits(cell, size, pose, d, shape, other_size, other)
         hits += fast
     assert 10 < hits < 140  # both outcomes exercised
+
+
+def test_fingers_closed_on_the_object_need_room_too(cell):
+    # Found on a TRLB disc table: two 56 mm discs 70 mm apart. Open to grasp, the fingers
+    # closing at 135 deg keep the clearance from the neighbour; closed on the disc, the
+    # 2F-85's inner knuckle comes within it (SDAR-M's held-object check, with the same
+    # margin, refused the placing for 16 steps while SDAR-T counted the grasp as free).
+    disc = (0.056, 0.056, 0.06)
+    direction = GraspDirection(0.75 * math.pi, 0.056)
+    a = -1.612213
+    other = (0.07004 * math.cos(a), 0.07004 * math.sin(a), 0.0)
+    args = (cell, disc, (0.0, 0.0, 0.0), direction, "cylinder", disc, other)
+    opened, closed = grasp_openings(cell, direction.width)
+    assert opened == pregrasp_opening(cell, 0.056) and closed == 0.056
+    assert not _reference_hits(*args, opening=opened, clearance=GRASP_CLEARANCE)
+    assert _reference_hits(*args, opening=closed, clearance=GRASP_CLEARANCE)
+    assert gripper_hits(
+        cell,
+        size=disc,
+        pose=(0.0, 0.0, 0.0),
+        direction=direction,
+        other_shape="cylinder",
+        other_size=disc,
+        other_pose=other,
+        clearance=GRASP_CLEARANCE,
+    )
 
 
 def test_tall_neighbour_blocks_only_its_closing_side(cell):
