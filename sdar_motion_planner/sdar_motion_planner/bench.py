@@ -177,7 +177,7 @@ def motion_bench(cell_file, seeds: int, workers: int) -> dict:
         for n in (6, 8, 10, 12, 14, 16)
         for s in range(seeds)
     ]
-    from .evaluation import case_context
+    from .evaluation_runner import case_context
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=case_context()) as pool:
         rows = list(pool.map(_motion_case, cases))
@@ -239,7 +239,8 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.suite and args.instances:
         raise ValueError("choose --suite NAME or --instances PATH..., not both")
     if args.suite or args.instances:
-        from .evaluation import METHODS, file_cases, run_suite
+        from .evaluation import METHODS, file_cases
+        from .evaluation_runner import run_suite
 
         methods = tuple(m for m in (args.methods or "").split(",") if m) or tuple(METHODS)
         unknown = [m for m in methods if m not in METHODS]

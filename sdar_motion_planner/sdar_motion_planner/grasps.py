@@ -160,9 +160,9 @@ def fingers_clear(
     The task planner's model (:class:`~sdar_task_planner.grasp_constraints.GraspRoom`:
     the 2F-85 and wrist 3, top-down, open to the pre-grasp opening and closed on the
     object, against each neighbour's solid, in Coal), so that SDAR-M and SDAR-T agree
-    on which grasps have room. A quick filter before the exact 3-D check of the whole arm; a 2-D footprint
-    test that ignored heights refused grasps above shorter neighbours that SDAR-T
-    counted on, and the two layers livelocked.
+    on which grasps have room. A quick filter before the exact 3-D check of the whole
+    arm; a 2-D footprint test that ignored heights refused grasps above shorter
+    neighbours that SDAR-T counted on, and the two layers livelocked.
     """
     room = grasp_room(cell)
     index = _direction_index(room, spec, grasp)

@@ -3,7 +3,8 @@
 import json
 from pathlib import Path
 
-from sdar_motion_planner.evaluation import METHODS, Case, run_case, run_suite, suite_cases
+from sdar_motion_planner.evaluation import METHODS, Case, run_case, suite_cases
+from sdar_motion_planner.evaluation_runner import run_suite
 
 CELL = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
 
