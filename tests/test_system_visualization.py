@@ -186,7 +186,8 @@ def _start_markers_node(launch, tmp_path, **params):
 def test_markers_show_objects_goals_graph_and_the_planned_tcp_path(
     launch, client_node, cell, tmp_path
 ):
-    from sdar_motion_planner.markers import arm_tcp_path, dependency_edges, room_only_edges
+    from sdar_motion_planner.markers import arm_tcp_path
+    from sdar_motion_planner.scene_drawing import dependency_edges, room_only_edges
     from sdar_task_planner.conversions import arrangement_to_msg
     from sdar_task_planner.generators import generate
     from sdar_task_planner.grasp_constraints import GraspRoom

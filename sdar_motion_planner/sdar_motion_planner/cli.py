@@ -22,7 +22,7 @@ from sdar_task_planner.plan_format import plan_document, write_plan
 from sdar_task_planner.sdar_t import TaskPlannerOptions
 from sdar_task_planner.task_only import plan_task_only
 
-from . import figures, recording, viewer
+from . import figures, plan_recording, viewer
 from .evaluation import SUITES
 
 
@@ -282,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.add_argument("--seeds", type=int, default=10)
     bench.set_defaults(func=_cmd_bench)
-    recording.add_subcommand(sub)  # sdar record-plan
+    plan_recording.add_subcommand(sub)  # sdar record-plan
     viewer.add_subcommand(sub)  # sdar view
     figures.add_subcommand(sub)  # sdar figures
     add_compact_subcommand(sub)  # sdar compact-plan

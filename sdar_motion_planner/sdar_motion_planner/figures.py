@@ -21,7 +21,7 @@ from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.grasp_constraints import GraspRoom
 
-from .markers import (
+from .scene_drawing import (
     EDGE_COLOUR,
     ROOM_EDGE_COLOUR,
     cycle_colours,
@@ -247,7 +247,7 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
 
 def figures_command(args: argparse.Namespace) -> int:
     """``sdar figures``: write the pictures, print where."""
-    from .recording import load_inputs
+    from .plan_recording import load_inputs
 
     plan, instance, cell = load_inputs(args.plan, args.instance, getattr(args, "cell", None))
     paths = write_plan_figures(plan, instance, args.out, cell=cell)

@@ -19,9 +19,9 @@ from sdar_description.cell import Cell, transform
 from sdar_description.kinematic_tree import matrix_to_quat
 from sdar_task_planner.arrangement import Instance, Shape
 
-from .markers import ARM_COLOURS, CYCLE_COLOURS, EDGE_COLOUR, dependency_edges, footprint
-from .markers import object_colour as _object_colour
 from .plan_playback import PlanPlayback, PlaybackState
+from .scene_drawing import ARM_COLOURS, CYCLE_COLOURS, EDGE_COLOUR, dependency_edges, footprint
+from .scene_drawing import object_colour as _object_colour
 
 # Grasp-room dependency edges (viser draws no dashes: a colour of their own).
 ROOM_EDGE_COLOUR = (0.45, 0.55, 0.75, 1.0)
@@ -295,7 +295,7 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
 
 def view_command(args: argparse.Namespace) -> int:
     """``sdar view``: serve until Ctrl-C; ValueError (one line) on bad input."""
-    from .recording import load_inputs
+    from .plan_recording import load_inputs
 
     plan, instance, cell = load_inputs(args.plan, args.instance, getattr(args, "cell", None))
     viewer = PlanViewer(PlanPlayback(plan, instance, cell), host=args.host, port=args.port)

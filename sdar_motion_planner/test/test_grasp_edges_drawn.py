@@ -9,15 +9,13 @@ import numpy as np
 import pytest
 from matplotlib.patches import FancyArrowPatch
 from sdar_motion_planner.figures import _draw, write_plan_figures
-from sdar_motion_planner.markers import (
+from sdar_motion_planner.markers import MarkerKind, SceneState, scene_markers
+from sdar_motion_planner.scene_drawing import (
     CYCLE_COLOURS,
     EDGE_COLOUR,
     ROOM_EDGE_COLOUR,
-    MarkerKind,
-    SceneState,
     dependency_edges,
     room_only_edges,
-    scene_markers,
 )
 from sdar_task_planner.dependency_graph import strongly_connected_components
 from sdar_task_planner.generators import generate

@@ -8,11 +8,11 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from sdar_motion_planner.markers import SceneState, scene_markers
 from sdar_motion_planner.plan_playback import PlanPlayback
+from sdar_motion_planner.plan_recording import record_plan
 from sdar_motion_planner.recording import (
     FEEDBACK_TOPIC,
     TOPICS,
     message_definition,
-    record_plan,
     summarize,
 )
 from small_plans import STEP_DURATION, small_plan
