@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -165,16 +166,36 @@ def _start_planner_node(launch, tmp_path, executable_name: str, module: str, **p
         ]
     )
     log = open(tmp_path / f"{executable_name}.log", "w")
-    return subprocess.Popen(
+    proc = subprocess.Popen(
         args, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )
+    _FROM_SOURCE.append(proc)
+    return proc
+
+
+# Nodes started from source (not through `launch`, which stops its own): stopped after
+# every test, also when it failed before its own stop. A recorder left over from a
+# failed start kept running in a ROS domain later tests reused and answered their
+# "is the recorder subscribed?" checks before their own recorder was up.
+_FROM_SOURCE: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _stop_nodes_from_source():
+    yield
+    while _FROM_SOURCE:
+        _stop(_FROM_SOURCE.pop())
 
 
 def _stop(proc) -> None:
     if isinstance(proc, subprocess.Popen):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(PROCESS_EXIT_TIMEOUT)
+            try:
+                proc.wait(PROCESS_EXIT_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(PROCESS_EXIT_TIMEOUT)
     else:
         proc.stop()
 
@@ -305,7 +326,7 @@ def test_a_live_run_is_recorded_to_mcap_and_reads_back(launch, client_node, cell
         traj = JointTrajectory(joint_names=cell.joint_names("right"))
         traj.points = [JointTrajectoryPoint(positions=[*map(float, cell.home_q[6:])])] * 2
         arrangement = arrangement_to_msg(instance.objects, instance.start)
-        sent = {"k": 0}
+        sent = {"k": 0, "since": None}
 
         def running() -> bool:
             sent["k"] += 1
@@ -324,9 +345,19 @@ def test_a_live_run_is_recorded_to_mcap_and_reads_back(launch, client_node, cell
                 for t in ("/tf_static", "/tf", "/joint_states", "/sdar/objects", "/sdar/markers")
             )
             if not recording:
-                sent["k"] = 0
+                sent["k"], sent["since"] = 0, None
                 seen["tf"] = seen["markers"] = 0
-            return seen["tf"] < 30 or sent["k"] < 60 or seen["markers"] < 2
+                return True
+            # This node sees the recorder's subscriptions before every publisher has
+            # matched them (a loaded run once recorded no /tf while this node got its 30):
+            # go on for a few seconds after they appear.
+            sent["since"] = sent["since"] or time.monotonic()
+            return (
+                seen["tf"] < 30
+                or sent["k"] < 60
+                or seen["markers"] < 2
+                or time.monotonic() - sent["since"] < 3.0
+            )
 
         assert spin_while(client_node, running, NODE_START_TIMEOUT), seen
 
