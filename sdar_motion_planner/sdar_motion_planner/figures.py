@@ -3,7 +3,7 @@
 Each picture shows the table's workspace with every object's current footprint (filled, in
 the object's colour as in RViz and the viewer) and its goal outline (dashed), the dependency
 graph of that moment as arrows ``i → j`` (``j`` must leave first): footprint edges solid (the
-goal of ``i`` overlaps ``j`` where it is), grasp-room edges dashed (the open fingers at ``i``'s
+goal of ``i`` overlaps ``j`` where it is), grasp-room edges dashed (the fingers at ``i``'s
 pick or goal need ``j`` gone — found from the cell's gripper as SDAR-T finds them), edges inside
 a cycle of either kind in that cycle's colour, objects that must make room ringed — and, in a
 step's picture, what moved: a thick arrow from where each moved object was to where it went,

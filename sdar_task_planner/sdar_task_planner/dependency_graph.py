@@ -5,7 +5,7 @@ Edge ``i → j``: the goal footprint of ``i`` overlaps the current footprint of
 *done* and take no part.
 
 Grasp-room edges (``grasp_successors``, filled by SDAR-T from
-:mod:`.grasp_constraints`) are kept apart: ``i → j`` there means the open fingers
+:mod:`.grasp_constraints`) are kept apart: ``i → j`` there means the fingers
 need ``j`` gone (or ``i`` placed first) — see :class:`.grasp_constraints.GraspAnalysis`.
 """
 
