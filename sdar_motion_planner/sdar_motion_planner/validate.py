@@ -204,16 +204,20 @@ def validate_plan(
 
 
 def _set_scene(scene: CollisionScene, on_table, held, openings) -> None:
+    """Objects on the table, held ones attached; every gripper at its current opening.
+
+    A closed gripper stands at the opening of its ``close`` event: the pads stop on the
+    object across the grasp's own width, not across its narrowest side (R6-s1's box was
+    held across 42 mm; at its 32 mm side the linkage reached the other gripper).
+    """
     for arm in ARMS:
         scene.detach(arm)
     scene.set_object_poses(on_table)
     for arm in ARMS:
+        scene.set_fingers(arm, openings[arm])
         if arm in held:
             oid, tcp_T_obj = held[arm]
-            scene.set_fingers(arm, scene.objects[oid].grasp_width)
             scene.attach(arm, oid, tcp_T_obj)
-        else:
-            scene.set_fingers(arm, openings[arm])
 
 
 def _check_segment(

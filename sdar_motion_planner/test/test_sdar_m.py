@@ -11,6 +11,7 @@ from sdar_motion_planner.timing import time_polyline
 from sdar_motion_planner.validate import PlanViolation, validate_plan
 from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
 from sdar_task_planner.generators import generate
+from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.instance_io import load_instance
 from sdar_task_planner.sdar_t import ArmState, TaskPlannerOptions, plan_next_step
 
@@ -188,3 +189,18 @@ def test_pre_shaping_is_checked_for_each_gripper_alone(cell):
     result = plan_instance(inst, cell, seed=1)
     assert result.success, result.message
     validate_plan(inst, json.loads(json.dumps(result.document(inst, cell))), cell)
+
+
+def test_the_checker_closes_the_fingers_on_the_grasp_width(cell):
+    """R6-s1 holds a 32 x 42 mm box across its 42 mm side beside the other gripper. The
+    checker closed held fingers to the object's narrowest side (32 mm), where the 2F-85's
+    finger tips reach the other gripper: it rejected a plan whose real fingers stop on the
+    box at 42 mm, the opening of the plan's close event."""
+    inst = generate("R", 6, 1, cell.tabletop, room=GraspRoom(cell))
+    result = plan_instance(inst, cell, seed=1)
+    assert result.success, result.message
+    doc = json.loads(json.dumps(result.document(inst, cell)))
+    closes = [e for s in doc["steps"] for e in s["gripper_events"] if e["action"] == "close"]
+    wide = [e for e in closes if e["opening"] > inst.objects[e["object"]].grasp_width + 1e-6]
+    assert wide, "the plan no longer holds an object across a side wider than its narrowest"
+    validate_plan(inst, doc, cell)
