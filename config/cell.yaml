@@ -100,7 +100,7 @@ gripper:
   # /joint_states finger joint: travel of each pad [m], 0 = open (opening = max_opening - 2 q).
   joint_suffix: gripper_finger_joint
   joint_range: [0.0, 0.0425]
-  max_speed: 0.075            # [m/s] speed of each pad (datasheet: opening changes at 20-150 mm/s)
+  max_speed: 0.075            # [m/s] speed of each pad: the opening changes at 0.150 m/s at full speed (datasheet 20-150 mm/s; Robotiq's driver, robotiq_2f_85_macro.urdf.xacro: gripper_max_speed 0.150, gripper_speed_multiplier 1.0)
   # How the gripper sits on tool0: the coupling (ur_to_robotiq_link) at tool0, turned so that
   # the fingers close along tool0's y axis; robotiq_85_base_link on top of the coupling.
   mount: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 1.5707963267948966]}

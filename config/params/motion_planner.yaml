@@ -7,3 +7,5 @@ motion_planner:
     ompl_timeout: 1.0
     collision_margin: 0.003
     together_budget: 1.5
+    blend: true
+    gripper_settle: 0.3

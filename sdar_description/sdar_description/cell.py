@@ -236,6 +236,14 @@ class Gripper:
     pad_size: tuple[float, float]  # width, length of each pad's contact face
     raw: Mapping[str, Any]
 
+    def travel_time(self, opening_from: float, opening_to: float) -> float:
+        """Time [s] the pads take from one opening [m] to another at full speed.
+
+        Both pads move at ``max_speed``, so the opening changes at twice it (Robotiq's
+        driver: ``gripper_max_speed`` 0.150 m/s of opening).
+        """
+        return abs(float(opening_to) - float(opening_from)) / (2.0 * self.max_speed)
+
     @property
     def links(self) -> tuple[str, ...]:
         """Every gripper link (unprefixed), coupling and base first."""

@@ -68,6 +68,20 @@ SPECS: tuple[Spec, ...] = (
         low=0.0,
         high=600.0,
     ),
+    Spec(
+        "blend",
+        True,
+        "Let the arms flow through the waypoints between gripper actions (false: stop at "
+        "every waypoint).",
+    ),
+    Spec(
+        "gripper_settle",
+        0.3,
+        "Time [s] the arms stay still after the 2F-85's finger travel at full speed, for "
+        "the grip to build and the driver to confirm it.",
+        low=0.0,
+        high=10.0,
+    ),
 )
 
 
@@ -110,6 +124,8 @@ class MotionPlannerNode(Node):
             buffer_candidates=v["buffer_candidates"],
             collision_margin=v["collision_margin"],
             together_budget=v["together_budget"],
+            blend=v["blend"],
+            gripper_settle=v["gripper_settle"],
             path=PathOptions(resolution=0.01, timeout=v["ompl_timeout"]),
         )
 

@@ -71,7 +71,11 @@ class MotionOptions:
         cylinder_yaws: closing directions sampled around a cylinder.
         buffer_candidates: k buffer poses sampled per buffered object.
         options_per_arm: best single-arm options kept for pairing.
-        gripper_time: dwell while a gripper closes or opens [s].
+        gripper_settle: time [s] the arms stay at rest after the fingers' travel at the
+            2F-85's speed (:meth:`~sdar_description.cell.Gripper.travel_time`), for the
+            grip to build and the driver to confirm it (the shim waits for the fingers
+            to be still over its ``gripper_settle_window``, 0.2 s, at least
+            ``gripper_confirm_time``, 0.3 s, after the command).
         collision_margin: clearance [m] every planned state keeps (the checker's is 0).
         dt: trajectory sample period [s].
         allow_fallbacks: use ARMUNTANGLE and sequential mode.
@@ -79,6 +83,8 @@ class MotionOptions:
             for synchronous motion before the fallbacks (the first one always is).
         straight_tolerance: how far [m] a direct leg's TCP may stray from the straight
             line between its ends (vertical descents beside objects).
+        blend: let the arms flow through the waypoints between two gripper actions
+            instead of stopping at each (``False``: rest to rest at every waypoint).
         path: path-planning options.
     """
 
@@ -86,12 +92,13 @@ class MotionOptions:
     cylinder_yaws: int = 8
     buffer_candidates: int = 6
     options_per_arm: int = 8
-    gripper_time: float = 1.0  # a 2F-85 needs ~0.6 s to close fully; slack for the driver
+    gripper_settle: float = 0.3
     collision_margin: float = 0.003
     dt: float = 0.01
     allow_fallbacks: bool = True
     together_budget: float = 1.5
     straight_tolerance: float = 0.0005
+    blend: bool = True
     path: PathOptions = field(default_factory=lambda: PathOptions(resolution=0.01))
 
 

@@ -20,41 +20,78 @@ from .arm_ik import arm_ik
 from .motion_types import ArmOption, GripperEvent, Idle, Mode, Stage, StepResult, StepStatus
 from .options import OptionSelection
 from .path_planning import densify, plan_path, polyline_free
-from .timing import TimedTrajectory, concatenate, hold, time_polyline
+from .timing import (
+    JointLimits,
+    SegmentTimer,
+    TimedTrajectory,
+    concatenate,
+    distinct_waypoints,
+    hold,
+    via_velocities,
+)
+
+# Below this joint speed [rad/s] a waypoint whose flowing curve collides is passed at rest.
+MIN_VIA_SPEED = 0.05
 
 
 class _StepBuilder:
     """A step's trajectory and gripper events, built leg by leg.
 
-    Every leg is collision-checked against the planner's scene as it stands when the leg
-    is added.
+    Every leg's path is collision-checked against the planner's scene as it stands when
+    the leg is added. Legs between two gripper actions are timed as one motion that
+    flows through their waypoints (:meth:`PhasePlanning._timed_checked`): the arms stop
+    only where a gripper acts and at the step's end.
     """
 
     def __init__(self, planner: PhasePlanning, q: np.ndarray):
         self.planner, self.q = planner, q
         self.events: list[GripperEvent] = []
         self.parts: list[TimedTrajectory] = []
+        self._pending: list[np.ndarray] = [q]  # waypoints of legs not yet timed
+        self.fingers = dict(planner.openings)  # each gripper's opening [m] as the step goes
 
     def leg(self, target: np.ndarray, *, direct: bool) -> bool:
         """Move to ``target`` (straight only when ``direct``, else OMPL); False if blocked."""
         path = self.planner._path(self.q, target, direct_only=direct)
-        timed = None if path is None else self.planner._timed_checked(path)
-        if timed is None:
+        if path is None:
             return False
-        self.parts.append(timed)
+        self._pending.extend(path[1:])
         self.q = target
         return True
 
-    def gripper(self, action: str, options: Mapping[str, ArmOption]) -> None:
-        """Close on (or open around) each option's object, both arms at rest."""
+    def _time_pending(self) -> bool:
+        """Time the legs since the last stop in the scene they were planned in."""
+        if len(self._pending) > 1:
+            timed = self.planner._timed_checked(np.asarray(self._pending))
+            if timed is None:
+                return False
+            self.parts.append(timed)
+        self._pending = [self.q]
+        return True
+
+    def gripper(self, action: str, options: Mapping[str, ArmOption]) -> bool:
+        """Stop, then close on (or open around) each option's object.
+
+        False if the motion up to here cannot be timed collision-free.
+        """
+        if not self._time_pending():
+            return False
         t = sum(p.duration for p in self.parts)
+        travel = 0.0
+        gripper = self.planner.cell.gripper
         for arm, opt in options.items():
             width = opt.grasp.width if action == "close" else opt.grasp.opening
             self.events.append(GripperEvent(t, arm, action, opt.object_id, width))
+            travel = max(travel, gripper.travel_time(self.fingers[arm], width))
+            self.fingers[arm] = width
         opts = self.planner.options
-        self.parts.append(hold(self.q, opts.gripper_time, opts.dt))
+        self.parts.append(hold(self.q, travel + opts.gripper_settle, opts.dt))
+        return True
 
-    def result(self) -> tuple[TimedTrajectory, list[GripperEvent]]:
+    def result(self) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
+        """The step's trajectory (ending at rest) and events; None if it cannot be timed."""
+        if not self._time_pending():
+            return None
         return concatenate(self.parts), self.events
 
 
@@ -89,21 +126,50 @@ class PhasePlanning(OptionSelection):
         return None
 
     def _timed_checked(self, path: np.ndarray) -> TimedTrajectory | None:
-        """Ruckig timing of a path, None unless every replayed state is collision-free."""
-        timed = self._time(path)
-        if self.scene.in_collision_batch(densify(timed.q)).any():
-            return None
-        return timed
+        """Ruckig timing of a path, None unless every replayed state is collision-free.
 
-    def _time(self, waypoints: np.ndarray) -> TimedTrajectory:
-        """Ruckig timing of joint waypoints (K, 12) [rad] at the cell's limits."""
+        The motion flows through the path's waypoints (:func:`via_velocities`) where the
+        timed curve stays collision-free and inside the joint limits. Where a segment's
+        curve does not, the speeds at its ends are halved until it does, down to rest:
+        at rest at both ends a segment is the straight line the path was checked on.
+        """
+        path = distinct_waypoints(path)
+        if len(path) < 2:  # no motion: stand where it is
+            if self.scene.in_collision(path[0]):
+                return None
+            z = np.zeros((1, path.shape[1]))
+            return TimedTrajectory(np.zeros(1), path[:1], z, z.copy())
+        limits = self._limits
+        v = via_velocities(path, limits) if self.options.blend else np.zeros_like(path)
+        timer = SegmentTimer(limits, self.options.dt)
         lim = self.cell.limits
-        return time_polyline(
-            waypoints,
-            max_velocity=np.concatenate([lim.velocity] * 2),
-            max_acceleration=np.concatenate([lim.acceleration] * 2),
-            max_jerk=np.concatenate([lim.jerk] * 2),
-            dt=self.options.dt,
+        qmin, qmax = np.tile(lim.position_min, 2), np.tile(lim.position_max, 2)
+        segments: list[TimedTrajectory] = [None] * (len(path) - 1)  # type: ignore[list-item]
+        todo = range(len(path) - 1)
+        while True:
+            bad = []
+            for k in todo:
+                seg = segments[k] = timer.segment(path[k], v[k], path[k + 1], v[k + 1])
+                if (
+                    np.any(seg.q < qmin)
+                    or np.any(seg.q > qmax)
+                    or self.scene.in_collision_batch(densify(seg.q)).any()
+                ):
+                    bad.append(k)
+            if not bad:
+                return concatenate(segments)
+            ends = sorted({e for k in bad for e in (k, k + 1)})
+            if not v[ends].any():
+                return None  # a segment at rest on the checked line itself collides
+            for e in ends:
+                v[e] = 0.0 if np.abs(v[e]).max() < MIN_VIA_SPEED else 0.5 * v[e]
+            todo = sorted({k for e in ends for k in (e - 1, e) if 0 <= k < len(path) - 1})
+
+    @property
+    def _limits(self) -> JointLimits:
+        lim = self.cell.limits
+        return JointLimits(
+            np.tile(lim.velocity, 2), np.tile(lim.acceleration, 2), np.tile(lim.jerk, 2)
         )
 
     def _path(
@@ -187,7 +253,8 @@ class PhasePlanning(OptionSelection):
             return None
         if not leg(Stage.PICK, direct=True):
             return None
-        steps.gripper("close", options)
+        if not steps.gripper("close", options):
+            return None
         self._scene_state(after_pick, held=options, openings=transit)
         if not (
             leg(Stage.ABOVE_PICK, direct=True)
@@ -195,7 +262,8 @@ class PhasePlanning(OptionSelection):
             and leg(Stage.PLACE, direct=True)
         ):
             return None
-        steps.gripper("open", options)
+        if not steps.gripper("open", options):
+            return None
         self._scene_state(placed, openings=transit)
         if not leg(Stage.ABOVE_PLACE, direct=True):
             return None
@@ -223,6 +291,7 @@ class PhasePlanning(OptionSelection):
                 GripperEvent(0.0, a, "open", o.object_id, o.grasp.opening)
                 for a, o in options.items()
             ]
+            steps.fingers.update(new)
         self._scene_state(on_table, openings=new if early else old)
         if untangle and not steps.leg(self.cell.retract_q, direct=False):
             return False
@@ -231,7 +300,8 @@ class PhasePlanning(OptionSelection):
         if not early:
             if not self._openings_free(steps.q, on_table, old, new):
                 return False
-            steps.gripper("open", options)
+            if not steps.gripper("open", options):
+                return False
             self._scene_state(on_table, openings=new)
         return True
 
@@ -277,7 +347,8 @@ class PhasePlanning(OptionSelection):
             return None
         if not steps.leg(both(Stage.PICK), direct=True):
             return None
-        steps.gripper("close", options)
+        if not steps.gripper("close", options):
+            return None
         self._scene_state(placed, held=options)
         if not steps.leg(both(Stage.ABOVE_PICK), direct=True):
             return None
@@ -285,7 +356,8 @@ class PhasePlanning(OptionSelection):
             at(Stage.PLACE, None), direct=True
         ):
             return None
-        steps.gripper("open", {first: options[first]})
+        if not steps.gripper("open", {first: options[first]}):
+            return None
         placed[options[first].object_id] = options[first].to_pose
         self._scene_state(placed, held={second: options[second]}, openings=openings)
         if not (
@@ -294,7 +366,8 @@ class PhasePlanning(OptionSelection):
             and steps.leg(at(None, Stage.PLACE), direct=True)
         ):
             return None
-        steps.gripper("open", {second: options[second]})
+        if not steps.gripper("open", {second: options[second]}):
+            return None
         placed[options[second].object_id] = options[second].to_pose
         self._scene_state(placed, openings=openings)
         if not steps.leg(at(None, Stage.ABOVE_PLACE), direct=True):

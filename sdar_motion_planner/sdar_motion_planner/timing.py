@@ -1,9 +1,12 @@
-"""Time parameterisation with Ruckig: jerk-limited, rest to rest through waypoints.
+"""Time parameterisation with Ruckig: jerk-limited, through waypoints at speed or at rest.
 
-Each segment is phase-synchronised, so all joints move proportionally and the
-timed motion stays exactly on the straight joint-space segment that was
-collision-checked. Community Ruckig refuses intermediate waypoints, hence one
-call per segment.
+A segment between two waypoints at rest is phase-synchronised, so all joints move
+proportionally and the timed motion stays exactly on the straight joint-space segment
+that was collision-checked. A waypoint may instead be passed at a velocity
+(:func:`via_velocities`): the motion then flows through it on a smooth curve near the
+polyline, which the caller must check itself (the samples, not the polyline). Community
+Ruckig refuses intermediate waypoints, hence one call per segment, each from one
+waypoint's position and velocity to the next one's, at zero acceleration.
 """
 
 from __future__ import annotations
@@ -39,6 +42,19 @@ class TimedTrajectory:
         return TimedTrajectory(self.t + offset, self.q, self.qd, self.qdd)
 
 
+@dataclass(frozen=True, slots=True)
+class JointLimits:
+    """Kinematic limits per joint for Ruckig, (n,) each.
+
+    Attributes:
+        velocity: [rad/s]; acceleration: [rad/s²]; jerk: [rad/s³].
+    """
+
+    velocity: npt.NDArray[np.float64]
+    acceleration: npt.NDArray[np.float64]
+    jerk: npt.NDArray[np.float64]
+
+
 def hold(q: npt.ArrayLike, duration: float, dt: float) -> TimedTrajectory:
     """Stand still at q for ``duration`` [s] (gripper actions)."""
     q = np.asarray(q, dtype=float)
@@ -46,6 +62,136 @@ def hold(q: npt.ArrayLike, duration: float, dt: float) -> TimedTrajectory:
     t = dt * np.arange(1, steps + 1)
     z = np.zeros((steps, len(q)))
     return TimedTrajectory(t, np.repeat(q[None], steps, axis=0), z, z.copy())
+
+
+def distinct_waypoints(waypoints: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The waypoints (K, n) without repeats of the one before (zero-length segments)."""
+    w = np.asarray(waypoints, dtype=float)
+    if len(w) < 2:
+        return w
+    keep = np.concatenate([[True], np.max(np.abs(np.diff(w, axis=0)), axis=1) >= 1e-9])
+    return w[keep]
+
+
+class SegmentTimer:
+    """Times single segments between waypoint states with one Ruckig instance.
+
+    Each segment runs from a position and velocity to the next at zero acceleration.
+    Phase synchronisation when both ends are at rest or move along the segment (a
+    straight line); otherwise Ruckig falls back to time synchronisation (a curve).
+    """
+
+    def __init__(self, limits: JointLimits, dt: float = 0.01) -> None:
+        n = len(limits.velocity)
+        self.n, self.dt = n, dt
+        self.velocity = np.asarray(limits.velocity, dtype=float)
+        self._otg = Ruckig(n)
+        self._inp = InputParameter(n)
+        self._inp.max_velocity = list(map(float, limits.velocity))
+        self._inp.max_acceleration = list(map(float, limits.acceleration))
+        self._inp.max_jerk = list(map(float, limits.jerk))
+        self._inp.synchronization = Synchronization.Phase
+
+    def _trajectory(self, qa, va, qb, vb) -> Trajectory:
+        inp = self._inp
+        inp.current_position, inp.target_position = list(qa), list(qb)
+        inp.current_velocity, inp.target_velocity = list(va), list(vb)
+        inp.current_acceleration = inp.target_acceleration = [0.0] * self.n
+        traj = Trajectory(self.n)
+        result = self._otg.calculate(inp, traj)
+        if result not in (Result.Working, Result.Finished):
+            raise ValueError(f"Ruckig could not time a segment: {result}")
+        return traj
+
+    def duration(self, qa, va, qb, vb) -> float:
+        """Shortest time [s] from (qa, va) to (qb, vb) within the limits."""
+        return float(self._trajectory(qa, va, qb, vb).duration)
+
+    def segment(self, qa, va, qb, vb) -> TimedTrajectory:
+        """The segment sampled about every ``dt`` from t = 0 (qa, va) to its end (qb, vb)."""
+        qa, va = np.asarray(qa, dtype=float), np.asarray(va, dtype=float)
+        traj = self._trajectory(qa, va, qb, vb)
+        steps = max(1, int(np.ceil(traj.duration / self.dt)))
+        local = np.linspace(0.0, traj.duration, steps + 1)
+        samples = [traj.at_time(float(x)) for x in local[1:]]
+        q = np.array([qa] + [s[0] for s in samples])
+        qd = np.array([va] + [s[1] for s in samples])
+        qdd = np.concatenate([np.zeros((1, self.n)), np.array([s[2] for s in samples])])
+        q[-1] = qb  # exactly on the waypoint (Ruckig ends within 1e-12)
+        return TimedTrajectory(local, q, qd, qdd)
+
+
+# Multiples of the via-point rule's velocity tried at each waypoint by via_velocities.
+VIA_FACTORS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+
+
+def via_velocities(
+    waypoints: npt.ArrayLike, limits: JointLimits, *, sweeps: int = 2
+) -> npt.NDArray[np.float64]:
+    """Velocities (K, n) [rad/s] at which to pass the waypoints; the ends at rest.
+
+    The direction at each waypoint is the classic via-point rule's: a joint whose motion
+    keeps its direction through the waypoint moves at the smaller of its mean speeds
+    over the two segments beside it (each timed rest to rest); a joint that turns back
+    stops there. The speed along it is then chosen, waypoint by waypoint in ``sweeps``
+    passes, as the multiple (:data:`VIA_FACTORS`, within the velocity limits) that makes
+    the two segments beside the waypoint shortest. Waypoints must be distinct
+    (:func:`distinct_waypoints`).
+    """
+    w = np.asarray(waypoints, dtype=float)
+    v = np.zeros_like(w)
+    if len(w) < 3:
+        return v
+    timer = SegmentTimer(limits)
+    zero = np.zeros(w.shape[1])
+    mean = np.array(
+        [(w[k + 1] - w[k]) / timer.duration(w[k], zero, w[k + 1], zero) for k in range(len(w) - 1)]
+    )
+    before, after = mean[:-1], mean[1:]
+    rule = np.zeros_like(w)
+    rule[1:-1] = np.where(
+        before * after > 0.0, np.sign(before) * np.minimum(np.abs(before), np.abs(after)), 0.0
+    )
+    durations = np.linalg.norm(w[1:] - w[:-1], axis=1) / np.maximum(
+        np.linalg.norm(mean, axis=1), 1e-12
+    )
+    central = np.zeros_like(w)
+    central[1:-1] = (w[2:] - w[:-2]) / (durations[:-1] + durations[1:])[:, None]
+    v = rule.copy()
+    for _ in range(sweeps):
+        for k in range(1, len(w) - 1):
+            best, best_v = np.inf, v[k]
+            for direction in (rule[k], central[k]):
+                for f in VIA_FACTORS:
+                    cand = np.clip(f * direction, -timer.velocity, timer.velocity)
+                    d = timer.duration(w[k - 1], v[k - 1], w[k], cand) + timer.duration(
+                        w[k], cand, w[k + 1], v[k + 1]
+                    )
+                    if d < best - 1e-9:
+                        best, best_v = d, cand
+            v[k] = best_v
+    return v
+
+
+def time_segments(
+    waypoints: npt.ArrayLike,
+    limits: JointLimits,
+    *,
+    velocities: npt.ArrayLike | None = None,
+    dt: float = 0.01,
+) -> list[TimedTrajectory]:
+    """Each segment of a polyline (K distinct waypoints, n joints) timed on its own.
+
+    Segment k starts at t = 0 at waypoint k with ``velocities[k]`` (default: at rest)
+    and ends at waypoint k + 1 with ``velocities[k + 1]``, sampled about every ``dt``
+    [s]; :func:`concatenate` joins them.
+    """
+    w = np.asarray(waypoints, dtype=float)
+    v = np.zeros_like(w) if velocities is None else np.asarray(velocities, dtype=float)
+    if v.shape != w.shape:
+        raise ValueError(f"velocities must have the waypoints' shape {w.shape}, got {v.shape}")
+    timer = SegmentTimer(limits, dt)
+    return [timer.segment(w[k], v[k], w[k + 1], v[k + 1]) for k in range(len(w) - 1)]
 
 
 def time_polyline(
@@ -61,38 +207,16 @@ def time_polyline(
     The first sample is at t = 0 (the first waypoint); the last is the final waypoint
     at rest.
     """
-    w = np.asarray(waypoints, dtype=float)
-    n = w.shape[1]
-    otg = Ruckig(n)
-    inp = InputParameter(n)
-    inp.max_velocity = list(map(float, max_velocity))
-    inp.max_acceleration = list(map(float, max_acceleration))
-    inp.max_jerk = list(map(float, max_jerk))
-    inp.synchronization = Synchronization.Phase
-    ts, qs, qds, qdds = [np.zeros(1)], [w[:1]], [np.zeros((1, n))], [np.zeros((1, n))]
-    t0 = 0.0
-    for k in range(len(w) - 1):
-        if np.max(np.abs(w[k + 1] - w[k])) < 1e-9:
-            continue
-        inp.current_position = list(w[k])
-        inp.target_position = list(w[k + 1])
-        inp.current_velocity = inp.current_acceleration = [0.0] * n
-        inp.target_velocity = inp.target_acceleration = [0.0] * n
-        traj = Trajectory(n)
-        result = otg.calculate(inp, traj)
-        if result not in (Result.Working, Result.Finished):
-            raise ValueError(f"Ruckig could not time segment {k}: {result}")
-        steps = max(1, int(np.ceil(traj.duration / dt)))
-        local = np.linspace(traj.duration / steps, traj.duration, steps)
-        samples = [traj.at_time(float(x)) for x in local]
-        ts.append(t0 + local)
-        qs.append(np.array([s[0] for s in samples]))
-        qds.append(np.array([s[1] for s in samples]))
-        qdds.append(np.array([s[2] for s in samples]))
-        t0 += traj.duration
-    return TimedTrajectory(
-        np.concatenate(ts), np.concatenate(qs), np.concatenate(qds), np.concatenate(qdds)
+    w = distinct_waypoints(waypoints)
+    limits = JointLimits(
+        np.asarray(max_velocity, dtype=float),
+        np.asarray(max_acceleration, dtype=float),
+        np.asarray(max_jerk, dtype=float),
     )
+    if len(w) < 2:
+        z = np.zeros((1, w.shape[1]))
+        return TimedTrajectory(np.zeros(1), w[:1], z, z.copy())
+    return concatenate(time_segments(w, limits, dt=dt))
 
 
 def concatenate(parts: list[TimedTrajectory]) -> TimedTrajectory:

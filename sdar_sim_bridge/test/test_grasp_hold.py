@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parents[2]
 BOX = ObjectSpec(0, Shape.BOX, (0.04, 0.05, 0.06))
 ARM = "left"
 START = Pose2(-0.05, -0.15, 0.3)
-DWELL = 1.0  # [s] gripper dwell, as the planner's
+DWELL = 1.0  # [s] gripper dwell (longer than SDAR-M's: the finger travel plus gripper_settle)
 LIFT = 0.10  # [m]
 SWING = 1.6  # [rad] of shoulder pan, out and back at the cell's limits
 

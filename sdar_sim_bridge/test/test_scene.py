@@ -21,7 +21,7 @@ from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape, wrap_angle
 REPO = Path(__file__).resolve().parents[2]
 POSITION_TOL = 0.005  # [m]
 ANGLE_TOL = math.radians(3.0)
-GRIPPER_DWELL = 1.0  # [s], as SDAR-M's gripper_time
+GRIPPER_DWELL = 1.0  # [s] a gripper dwell (SDAR-M's: the finger travel plus gripper_settle)
 LIFT = 0.10  # [m] above the grasp height while carrying, as the planner's lift
 BOX = ObjectSpec(0, Shape.BOX, (0.04, 0.05, 0.06))
 CYLINDER = ObjectSpec(0, Shape.CYLINDER, (0.045, 0.045, 0.07))
