@@ -349,14 +349,15 @@ def test_a_live_run_is_recorded_to_mcap_and_reads_back(launch, client_node, cell
                 seen["tf"] = seen["markers"] = 0
                 return True
             # This node sees the recorder's subscriptions before every publisher has
-            # matched them (a loaded run once recorded no /tf while this node got its 30):
-            # go on for a few seconds after they appear.
+            # matched them (a loaded run once recorded no /tf while this node got its 30,
+            # and again with 3 s of margin on a two-worker run): go on for 8 s after they
+            # appear.
             sent["since"] = sent["since"] or time.monotonic()
             return (
                 seen["tf"] < 30
                 or sent["k"] < 60
                 or seen["markers"] < 2
-                or time.monotonic() - sent["since"] < 3.0
+                or time.monotonic() - sent["since"] < 8.0
             )
 
         assert spin_while(client_node, running, NODE_START_TIMEOUT), seen
