@@ -41,6 +41,7 @@ from .accounting import (
     Key,
     moves_key,
 )
+from .arm_activity import arm_idle_fractions
 from .arrangement import Instance, ObjectSpec, Pose2
 from .bounds import PlanBounds, compute_bounds
 from .feasibility import InfeasibleError
@@ -566,6 +567,7 @@ def plan_metrics(
         "makespan_s": round(
             sum(s.extra["trajectory"]["t"][-1] for s in steps if "trajectory" in s.extra), 4
         ),
+        "arm_idle_fraction": arm_idle_fractions(s.extra for s in steps if "trajectory" in s.extra),
         "plan_time_s": round(tally.planning_s, 4),
         "wall_time_s": round(wall_time_s, 4),
         "ik_time_s": round(tally.ik_s, 4),
