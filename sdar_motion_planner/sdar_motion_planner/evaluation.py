@@ -228,6 +228,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
             m["step_lower_bound"], dual_reference
         ),
         "makespan_s": m["makespan_s"],
+        "arm_idle_fraction": m["arm_idle_fraction"],
         "plan_time_s": round(wall, 4),
         "step_plan_times_s": m["step_plan_times_s"],
         "ik_time_s": m["ik_time_s"],
@@ -324,6 +325,7 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "step_lower_bound": 0,
         "step_lower_bound_grasp_room": 0,
         "makespan_s": 0.0,
+        "arm_idle_fraction": None,
         "plan_time_s": round(wall, 4),
         "step_plan_times_s": [],
         "ik_time_s": 0.0,

@@ -30,13 +30,28 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
     """Success rates, action ratios, execution-time reductions, planning times."""
     by = {(r["case"], r["method"]): r for r in rows}
     cases = sorted({r["case"] for r in rows})
-    out: dict[str, Any] = {"success_rate": {}, "step_plan_time_s": {}, "validated": {}}
+    out: dict[str, Any] = {
+        "success_rate": {},
+        "step_plan_time_s": {},
+        "validated": {},
+        "makespan_s": {},
+        "arm_idle_fraction": {},
+    }
     for m in methods:
         mine = [r for r in rows if r["method"] == m]
+        solved = [r for r in mine if r["success"]]
         out["success_rate"][m] = round(sum(r["success"] for r in mine) / max(1, len(mine)), 4)
         out["validated"][m] = sum(r["validate"] == "valid" for r in mine)
         out["step_plan_time_s"][m] = _median_p95(
-            [t for r in mine if r["success"] for t in r["step_plan_times_s"]]
+            [t for r in solved for t in r["step_plan_times_s"]]
+        )
+        out["makespan_s"][m] = round(sum(r["makespan_s"] for r in solved), 2)
+        # Mean over the solved plans of each arm's idle share of its plan's makespan.
+        idle = [r["arm_idle_fraction"] for r in solved if r.get("arm_idle_fraction")]
+        out["arm_idle_fraction"][m] = (
+            {a: round(statistics.mean(f[a] for f in idle), 4) for a in ("left", "right")}
+            if idle
+            else None
         )
     # Actions, baseline over SDAR, per category (both successful).
     ratios: dict[str, list[float]] = {}

@@ -35,6 +35,7 @@ def test_suite_writes_results_report_and_plots(tmp_path):
         "steps",
         "step_lower_bound",
         "makespan_s",
+        "arm_idle_fraction",
         "plan_time_s",
         "step_plan_times_s",
         "ik_time_s",
@@ -61,7 +62,11 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     )
     ratio = doc["summary"]["actions_ratio_baseline_over_sdar"]["D"]["mean"]
     assert ratio == round(baseline["actions"] / sdar["actions"], 3)
+    idle = results["summary"]["arm_idle_fraction"]["sdar"]
+    assert idle == sdar["arm_idle_fraction"] and 0.0 <= idle["left"] < 1.0
+    assert results["summary"]["makespan_s"]["sdar"] == round(sdar["makespan_s"], 2)
     report = (tmp_path / "report.md").read_text()
+    assert "idle left / right" in report
     assert "Execution time, SDAR vs the baseline task planner" in report
     assert "Replay in the mesh simulation" in report
     assert "SDAR against the bounds (1 of 1 solved)" in report
