@@ -147,15 +147,16 @@ class PhasePlanning(OptionSelection):
         segments: list[TimedTrajectory] = [None] * (len(path) - 1)  # type: ignore[list-item]
         todo = range(len(path) - 1)
         while True:
-            bad = []
+            states, owner = [], []
             for k in todo:
                 seg = segments[k] = timer.segment(path[k], v[k], path[k + 1], v[k + 1])
-                if (
-                    np.any(seg.q < qmin)
-                    or np.any(seg.q > qmax)
-                    or self.scene.in_collision_batch(densify(seg.q)).any()
-                ):
-                    bad.append(k)
+                dense = densify(seg.q)
+                states.append(dense)
+                owner.append(np.full(len(dense), k))
+            states_all, owner_all = np.concatenate(states), np.concatenate(owner)
+            outside = np.any((states_all < qmin) | (states_all > qmax), axis=1)
+            hits = outside | self.scene.in_collision_batch(states_all)
+            bad = sorted(set(owner_all[hits].tolist()))
             if not bad:
                 return concatenate(segments)
             ends = sorted({e for k in bad for e in (k, k + 1)})

@@ -144,32 +144,43 @@ def via_velocities(
         return v
     timer = SegmentTimer(limits)
     zero = np.zeros(w.shape[1])
-    mean = np.array(
-        [(w[k + 1] - w[k]) / timer.duration(w[k], zero, w[k + 1], zero) for k in range(len(w) - 1)]
-    )
+    rest = np.array([timer.duration(w[k], zero, w[k + 1], zero) for k in range(len(w) - 1)])
+    mean = (w[1:] - w[:-1]) / rest[:, None]
     before, after = mean[:-1], mean[1:]
     rule = np.zeros_like(w)
     rule[1:-1] = np.where(
         before * after > 0.0, np.sign(before) * np.minimum(np.abs(before), np.abs(after)), 0.0
     )
-    durations = np.linalg.norm(w[1:] - w[:-1], axis=1) / np.maximum(
-        np.linalg.norm(mean, axis=1), 1e-12
-    )
     central = np.zeros_like(w)
-    central[1:-1] = (w[2:] - w[:-2]) / (durations[:-1] + durations[1:])[:, None]
-    v = rule.copy()
+    central[1:-1] = (w[2:] - w[:-2]) / (rest[:-1] + rest[1:])[:, None]
+    # The velocities a waypoint may take, by name: at rest, or a direction times a factor.
+    choices: list[dict[tuple[str, float], np.ndarray]] = []
+    for k in range(len(w)):
+        here = {("rest", 0.0): zero}
+        for name, direction in (("rule", rule[k]), ("central", central[k])):
+            if np.any(direction):
+                for f in VIA_FACTORS[1:]:
+                    here[(name, f)] = np.clip(f * direction, -timer.velocity, timer.velocity)
+        choices.append(here)
+    chosen = [("rule", 1.0) if ("rule", 1.0) in c else ("rest", 0.0) for c in choices]
+    chosen[0] = chosen[-1] = ("rest", 0.0)
+    memo: dict[tuple[int, tuple[str, float], tuple[str, float]], float] = {}
+
+    def segment(k: int, a: tuple[str, float], b: tuple[str, float]) -> float:
+        key = (k, a, b)
+        if key not in memo:
+            memo[key] = timer.duration(w[k], choices[k][a], w[k + 1], choices[k + 1][b])
+        return memo[key]
+
     for _ in range(sweeps):
         for k in range(1, len(w) - 1):
-            best, best_v = np.inf, v[k]
-            for direction in (rule[k], central[k]):
-                for f in VIA_FACTORS:
-                    cand = np.clip(f * direction, -timer.velocity, timer.velocity)
-                    d = timer.duration(w[k - 1], v[k - 1], w[k], cand) + timer.duration(
-                        w[k], cand, w[k + 1], v[k + 1]
-                    )
-                    if d < best - 1e-9:
-                        best, best_v = d, cand
-            v[k] = best_v
+            best, best_c = np.inf, chosen[k]
+            for c in choices[k]:
+                d = segment(k - 1, chosen[k - 1], c) + segment(k, c, chosen[k + 1])
+                if d < best - 1e-9:
+                    best, best_c = d, c
+            chosen[k] = best_c
+    v = np.array([choices[k][c] for k, c in enumerate(chosen)])
     return v
 
 
