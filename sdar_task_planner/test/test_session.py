@@ -32,6 +32,7 @@ METRICS = {
     "steps",
     "step_lower_bound",
     "makespan_s",
+    "arm_idle_fraction",
     "plan_time_s",
     "wall_time_s",
     "ik_time_s",
