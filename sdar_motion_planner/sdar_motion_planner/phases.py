@@ -40,7 +40,8 @@ class _StepBuilder:
     Every leg's path is collision-checked against the planner's scene as it stands when
     the leg is added. Legs between two gripper actions are timed as one motion that
     flows through their waypoints (:meth:`PhasePlanning._timed_checked`): the arms stop
-    only where a gripper acts and at the step's end.
+    where a gripper acts, at the step's end, and at waypoints where stopping is quicker
+    or the flowing curve would collide.
     """
 
     def __init__(self, planner: PhasePlanning, q: np.ndarray):
