@@ -383,24 +383,32 @@ class PhasePlanning(OptionSelection):
         q_start: np.ndarray,
         order: tuple[str, str],
     ) -> tuple[TimedTrajectory, list[GripperEvent]] | None:
-        """Each arm of ``order`` in turn does its phases alone, the other at retract."""
+        """Each arm of ``order`` in turn does its phases alone, the other at retract.
+
+        The other arm moves to retract during the acting arm's transit (one 12-DoF leg),
+        else before it.
+        """
         parts, events = [], []
         q = q_start
         state = dict(current)
         for arm in order:
             single = {arm: options[arm]}
-            other = 6 if arm == "left" else 0
-            q_ready = q.copy()
-            q_ready[other : other + 6] = self.cell.retract
-            self._scene_state(state)
-            path = self._path(q, q_ready)
-            timed = None if path is None else self._timed_checked(path)
-            if timed is None:
-                return None
-            parts.append(timed)
-            plan = self._phases(single, state, q_ready, untangle=False, idle=Idle.RETRACT)
+            # The other arm retracts on this arm's way to its object; where that motion
+            # is blocked, it retracts first, alone.
+            plan = self._phases(single, state, q, untangle=False, idle=Idle.RETRACT)
             if plan is None:
-                return None
+                other = 6 if arm == "left" else 0
+                q_ready = q.copy()
+                q_ready[other : other + 6] = self.cell.retract
+                self._scene_state(state)
+                path = self._path(q, q_ready)
+                timed = None if path is None else self._timed_checked(path)
+                if timed is None:
+                    return None
+                parts.append(timed)
+                plan = self._phases(single, state, q_ready, untangle=False, idle=Idle.RETRACT)
+                if plan is None:
+                    return None
             traj, evs = plan
             offset = sum(p.duration for p in parts)
             events += [

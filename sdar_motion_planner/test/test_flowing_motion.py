@@ -160,3 +160,23 @@ def test_rest_to_rest_is_an_option(cell, example):
         timed = planner._timed_checked(w)
         k = int(np.argmin(np.abs(timed.q - middle).max(axis=1)))
         assert bool(np.abs(timed.qd[k]).max() > 0.5) == blend
+
+
+def test_in_a_sequential_step_the_idle_arm_retracts_while_the_other_sets_off(cell, example, plans):
+    """The running example has sequential steps: one arm acts while the other stands at
+    retract. The arm that is to wait moves there during the acting arm's transit, and
+    the first arm retracts while the second sets off — not one after the other."""
+    doc = plans[True]
+    validate_plan(example, doc, cell)
+    sequential = [s for s in doc["steps"] if s["mode"] == "sequential"]
+    assert sequential
+    for step in sequential:
+        t = np.asarray(step["trajectory"]["t"])
+        qd = np.abs(np.asarray(step["trajectory"]["qd"]))
+        both = (qd[:, :6].max(axis=1) > 1e-6) & (qd[:, 6:].max(axis=1) > 1e-6)
+        events = step["gripper_events"]
+        closes = sorted(e["t"] for e in events if e["action"] == "close")
+        first_place = min(e["t"] for e in events if e["action"] == "open" and e["t"] > closes[0])
+        assert both[t < closes[0]].any(), f"step {step['index']}: the other arm retracts first"
+        between = (t > first_place) & (t < closes[-1])
+        assert both[between].any(), f"step {step['index']}: the second arm waits for the first"
