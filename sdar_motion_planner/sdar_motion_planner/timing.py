@@ -130,12 +130,14 @@ def via_velocities(
 ) -> npt.NDArray[np.float64]:
     """Velocities (K, n) [rad/s] at which to pass the waypoints; the ends at rest.
 
-    The direction at each waypoint is the classic via-point rule's: a joint whose motion
-    keeps its direction through the waypoint moves at the smaller of its mean speeds
-    over the two segments beside it (each timed rest to rest); a joint that turns back
-    stops there. The speed along it is then chosen, waypoint by waypoint in ``sweeps``
-    passes, as the multiple (:data:`VIA_FACTORS`, within the velocity limits) that makes
-    the two segments beside the waypoint shortest. Waypoints must be distinct
+    Two directions are tried at each waypoint: the classic via-point rule's (a joint
+    whose motion keeps its direction through the waypoint moves at the smaller of its
+    mean speeds over the two segments beside it, each timed rest to rest; a joint that
+    turns back stops there) and the central difference (the step from the waypoint
+    before to the one after over the two segments' rest-to-rest time). Waypoint by
+    waypoint, in ``sweeps`` passes, the one at the multiple (:data:`VIA_FACTORS`, within
+    the velocity limits) that makes the two segments beside the waypoint quickest is
+    kept; at rest is always a choice. Waypoints must be distinct
     (:func:`distinct_waypoints`).
     """
     w = np.asarray(waypoints, dtype=float)
