@@ -209,11 +209,11 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
     for m in methods:
         t = s["step_plan_time_s"][m]
         times = f"{t['median']} / {t['p95']}" if t["median"] is not None else "—"
-        idle = s.get("arm_idle_fraction", {}).get(m)
+        idle = s["arm_idle_fraction"][m]
         idle_cell = f"{100 * idle['left']:.0f} / {100 * idle['right']:.0f}" if idle else "—"
         lines.append(
             f"| {doc['methods'][m]} | {100 * s['success_rate'][m]:.0f} % | "
-            f"{s['validated'][m]} | {times} | {s.get('makespan_s', {}).get(m, '—')} | "
+            f"{s['validated'][m]} | {times} | {s['makespan_s'][m]} | "
             f"{idle_cell} |"
         )
     red = s["execution_time_reduction_vs_baseline_sdar_m"]

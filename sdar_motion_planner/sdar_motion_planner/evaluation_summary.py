@@ -7,6 +7,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from sdar_task_planner.sdar_t import ARMS
 
 CONTACT_CLASSES = ("arm_arm", "arm_table", "arm_object", "held_object")
 CONTACT_LABELS = {
@@ -49,9 +50,7 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
         # Mean over the solved plans of each arm's idle share of its plan's makespan.
         idle = [r["arm_idle_fraction"] for r in solved if r.get("arm_idle_fraction")]
         out["arm_idle_fraction"][m] = (
-            {a: round(statistics.mean(f[a] for f in idle), 4) for a in ("left", "right")}
-            if idle
-            else None
+            {a: round(statistics.mean(f[a] for f in idle), 4) for a in ARMS} if idle else None
         )
     # Actions, baseline over SDAR, per category (both successful).
     ratios: dict[str, list[float]] = {}

@@ -10,6 +10,7 @@ while the other waits at retract, and a swap is picked together and placed in tu
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +28,7 @@ from .timing import (
     concatenate,
     distinct_waypoints,
     hold,
+    standing,
     via_velocities,
 )
 
@@ -136,15 +138,11 @@ class PhasePlanning(OptionSelection):
         """
         path = distinct_waypoints(path)
         if len(path) < 2:  # no motion: stand where it is
-            if self.scene.in_collision(path[0]):
-                return None
-            z = np.zeros((1, path.shape[1]))
-            return TimedTrajectory(np.zeros(1), path[:1], z, z.copy())
+            return None if self.scene.in_collision(path[0]) else standing(path[0])
         limits = self._limits
         v = via_velocities(path, limits) if self.options.blend else np.zeros_like(path)
         timer = SegmentTimer(limits, self.options.dt)
-        lim = self.cell.limits
-        qmin, qmax = np.tile(lim.position_min, 2), np.tile(lim.position_max, 2)
+        qmin, qmax = self._position_limits
         segments: list[TimedTrajectory] = [None] * (len(path) - 1)  # type: ignore[list-item]
         todo = range(len(path) - 1)
         while True:
@@ -167,12 +165,19 @@ class PhasePlanning(OptionSelection):
                 v[e] = 0.0 if np.abs(v[e]).max() < MIN_VIA_SPEED else 0.5 * v[e]
             todo = sorted({k for e in ends for k in (e - 1, e) if 0 <= k < len(path) - 1})
 
-    @property
+    @cached_property
     def _limits(self) -> JointLimits:
+        """Both arms' velocity, acceleration and jerk limits (12,) for Ruckig."""
         lim = self.cell.limits
         return JointLimits(
             np.tile(lim.velocity, 2), np.tile(lim.acceleration, 2), np.tile(lim.jerk, 2)
         )
+
+    @cached_property
+    def _position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both arms' joint position limits (12,) [rad], lower and upper."""
+        lim = self.cell.limits
+        return np.tile(lim.position_min, 2), np.tile(lim.position_max, 2)
 
     def _path(
         self, qa: np.ndarray, qb: np.ndarray, *, direct_only: bool = False

@@ -64,6 +64,13 @@ def hold(q: npt.ArrayLike, duration: float, dt: float) -> TimedTrajectory:
     return TimedTrajectory(t, np.repeat(q[None], steps, axis=0), z, z.copy())
 
 
+def standing(q: npt.ArrayLike) -> TimedTrajectory:
+    """A single sample at t = 0: q at rest (a motion between equal waypoints)."""
+    q = np.asarray(q, dtype=float)
+    z = np.zeros((1, len(q)))
+    return TimedTrajectory(np.zeros(1), q[None], z, z.copy())
+
+
 def distinct_waypoints(waypoints: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """The waypoints (K, n) without repeats of the one before (zero-length segments)."""
     w = np.asarray(waypoints, dtype=float)
@@ -121,7 +128,7 @@ class SegmentTimer:
         return TimedTrajectory(local, q, qd, qdd)
 
 
-# Multiples of the via-point rule's velocity tried at each waypoint by via_velocities.
+# Multiples of each direction's velocity tried at a waypoint by via_velocities.
 VIA_FACTORS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
 
 
@@ -141,9 +148,8 @@ def via_velocities(
     (:func:`distinct_waypoints`).
     """
     w = np.asarray(waypoints, dtype=float)
-    v = np.zeros_like(w)
     if len(w) < 3:
-        return v
+        return np.zeros_like(w)
     timer = SegmentTimer(limits)
     zero = np.zeros(w.shape[1])
     rest = np.array([timer.duration(w[k], zero, w[k + 1], zero) for k in range(len(w) - 1)])
@@ -182,8 +188,7 @@ def via_velocities(
                 if d < best - 1e-9:
                     best, best_c = d, c
             chosen[k] = best_c
-    v = np.array([choices[k][c] for k, c in enumerate(chosen)])
-    return v
+    return np.array([choices[k][c] for k, c in enumerate(chosen)])
 
 
 def time_segments(
@@ -227,8 +232,7 @@ def time_polyline(
         np.asarray(max_jerk, dtype=float),
     )
     if len(w) < 2:
-        z = np.zeros((1, w.shape[1]))
-        return TimedTrajectory(np.zeros(1), w[:1], z, z.copy())
+        return standing(w[0])
     return concatenate(time_segments(w, limits, dt=dt))
 
 

@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-ARMS = ("left", "right")
+from .sdar_t import ARMS
+
 # Joint speed [rad/s] under which an arm counts as standing still.
 STILL_SPEED = 1e-6
 
