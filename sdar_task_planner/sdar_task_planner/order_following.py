@@ -177,7 +177,7 @@ def plan_order(
     *,
     done: Iterable[int],
     footprint: Mapping[int, Iterable[int]],
-    budget: int = 3000,
+    budget: int = 6000,
 ) -> tuple[OrderModel, tuple[int, ...], list[OrderMove], bool] | None:
     """The searched order from ``current`` (model, its state, moves, optimal in the model).
 

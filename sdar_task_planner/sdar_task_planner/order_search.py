@@ -32,7 +32,7 @@ from .order_model import GOAL, OrderModel, OrderMove
 def search_order(
     model: OrderModel,
     *,
-    budget: int = 3000,
+    budget: int = 6000,
     start: tuple[int, ...] | None = None,
     bound: float = math.inf,
     exact_only: bool = False,
@@ -53,7 +53,7 @@ def search_order(
     only orders of fewer moves are of interest; ``exact_only``: A* alone (None unless
     it proves an optimum); ``quick``: one greedy guide and no weighted passes (the
     re-searches that ask whether a step keeps the count, several per step), with
-    ``budget`` scaled down above :data:`EXACT_UP_TO` objects left.
+    ``budget`` scaled down above :data:`QUICK_FULL_UP_TO` objects left.
     """
     origin = model.start if start is None else start
     if exact_only:
@@ -62,7 +62,7 @@ def search_order(
     if quick:
         # Nodes cost about in proportion to the objects left: the same work per re-search.
         left_to_move = sum(1 for v in model.settle(origin)[0] if v != GOAL)
-        budget = max(50, budget * EXACT_UP_TO // max(EXACT_UP_TO, left_to_move))
+        budget = max(50, budget * QUICK_FULL_UP_TO // max(QUICK_FULL_UP_TO, left_to_move))
     best: list[OrderMove] | None = None
     for guide in ("regrasp",) if quick else _GUIDES:
         cap = bound if best is None else len(best)
@@ -99,8 +99,12 @@ def search_order(
 # A* runs only when the greedy order is at most this many moves above its estimate: a
 # wider gap needs more nodes than any budget here (R40: estimate 43, greedy 104).
 CLOSE_GAP = 4
-# ... or when at most this many objects are left to move (A* proves most such tables).
-EXACT_UP_TO = 16
+# ... or when at most this many objects are left to move: within 6 000 nodes A* proves
+# most such tables (R20 of scale: 24 actions in 5 945 nodes, where the greedy and
+# weighted passes stop at 25-26; at 16 it was not run there).
+EXACT_UP_TO = 20
+# A quick re-search gets its full budget up to this many objects left, less above.
+QUICK_FULL_UP_TO = 16
 
 
 def _astar(

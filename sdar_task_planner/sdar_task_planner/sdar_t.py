@@ -204,7 +204,7 @@ class TaskPlannerOptions:
     mfvs_exact_limit: int = 20
     grasp_room: GraspRoom | None = field(default=None, compare=False, repr=False)
     order_search: bool = True
-    order_budget: int = 3000
+    order_budget: int = 6000
 
 
 def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
@@ -500,7 +500,7 @@ def _ordered_candidates(
     researched = 0
     for c in peeled:
         step = [(t.object_id, t.to_buffer) for t in (c.left, c.right) if t.object_id is not None]
-        budget = options.order_budget // 6 if researched < 3 else 0
+        budget = options.order_budget // 12 if researched < 3 else 0
         ok = keeps_count(model, loc, order, step)
         if not ok and budget:
             researched += 1
