@@ -91,7 +91,9 @@ class BufferChoice(PlannerState):
         )
         return good
 
-    def _keeping_order(self, candidate: SubTask, oid: int, targets: list[Pose2]) -> list[Pose2]:
+    def _keeping_order(
+        self, candidate: SubTask, oid: int, targets: list[Pose2], *, strict: bool = False
+    ) -> list[Pose2]:
         """The ``targets`` with which the step keeps the searched order's action count.
 
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
@@ -99,11 +101,12 @@ class BufferChoice(PlannerState):
         buffered object in, costs actions (``buffer_pose`` in the metrics) unless another
         order as short exists with the buffer there (a quick search, for the first
         :data:`RESEARCHED_BUFFERS` when the order's own moves keep it from none). All of
-        ``targets`` when none keeps the count, or when the candidate does not follow the
-        order anyway. At most ``buffer_candidates``. (Sampling further out for a pose
-        that keeps the count was tried: on M30-s0 the far buffers kept it in the model,
-        which knows no reach, and the arms could not take the objects on from there —
-        two objects went goal → buffer → goal for 48 steps.)
+        ``targets`` when none keeps the count (none with ``strict``), or when the
+        candidate does not follow the order anyway. At most ``buffer_candidates``.
+        (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
+        far buffers kept it in the model, which knows no reach, and the arms could not
+        take the objects on from there — two objects went goal → buffer → goal for 48
+        steps.)
         """
         count = self.options.buffer_candidates
         if self.order is None or candidate_key(candidate) not in self.keeping:
@@ -127,6 +130,8 @@ class BufferChoice(PlannerState):
                     room, self.objects, self.order, step, oid, p, budget=RESEARCH_BUDGET
                 )
             ]
+        if strict:
+            return keep[:count]
         return (keep or targets)[:count]
 
 

@@ -41,6 +41,7 @@ class PassReason(enum.Enum):
     NO_BUFFER = "no_buffer"  # no buffer with finger room for a grasp free at the start
     REACH = "reach"  # grasps with finger room exist, IK reaches none of them
     NO_SYNCHRONOUS_PAIR = "no_synchronous_pair"  # each arm has options, no pair plans
+    BUFFER_POSE = "buffer_pose"  # the order's step, but no buffer pose keeps its count
 
 
 class Stage(enum.IntEnum):

@@ -130,8 +130,11 @@ class OptionSelection(BufferChoice):
         """Ranked collision-checked option pairs for one candidate, or why there are none.
 
         With ``allow_sequential`` a candidate without any synchronous pair may return
-        pairs that are only feasible one arm at a time. Returns (pairs, None, "") or
-        ([], reason, message).
+        pairs that are only feasible one arm at a time. Without it (the first pass, when
+        the fallbacks follow) a candidate of the searched order none of whose buffer poses
+        keeps the order's count is passed over (``buffer_pose``): the order's other
+        candidates first, it comes back with any buffer in the second pass. Returns
+        (pairs, None, "") or ([], reason, message).
         """
         lifted = set(candidate.object_ids)
         remaining = {i: p for i, p in current.items() if i not in lifted}
@@ -167,7 +170,18 @@ class OptionSelection(BufferChoice):
                 if not targets:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
                 targets = self._regraspable(oid, targets, remaining, extra, goal)
-                targets = self._keeping_order(candidate, oid, targets)
+                targets = self._keeping_order(
+                    candidate,
+                    oid,
+                    targets,
+                    strict=self.options.allow_fallbacks and not allow_sequential,
+                )
+                if not targets:
+                    return (
+                        [],
+                        PassReason.BUFFER_POSE,
+                        f"no buffer for object {oid} keeps the searched order's action count",
+                    )
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))

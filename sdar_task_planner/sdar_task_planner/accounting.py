@@ -46,6 +46,7 @@ PASS_REASONS = (
     "no_buffer",
     "reach",
     "no_synchronous_pair",
+    ADDED_BUFFER_POSE,  # the order's step passed over first: none of its buffers keeps it
     ADDED_PROGRESS,
 )
 
