@@ -98,9 +98,7 @@ class BufferChoice(PlannerState):
 
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
         that takes the last free grasp of an object the order moves later, or boxes the
-        buffered object in, costs actions (``buffer_pose`` in the metrics) unless another
-        order as short exists with the buffer there (a quick search, for the first
-        :data:`RESEARCHED_BUFFERS` when the order's own moves keep it from none). All of
+        buffered object in, costs actions (``buffer_pose`` in the metrics). All of
         ``targets`` when none keeps the count (none with ``strict``), or when the
         candidate does not follow the order anyway. At most ``buffer_candidates``.
         (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
@@ -120,22 +118,6 @@ class BufferChoice(PlannerState):
         keep = [
             p for p in targets if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
         ]
-        if not keep:
-            # The rest of the order is legal from none of them: another order as short may
-            # be, with the buffer where it would be (a quick search for the first few).
-            keep = [
-                p
-                for p in targets[:RESEARCHED_BUFFERS]
-                if buffer_keeps_order(
-                    room, self.objects, self.order, step, oid, p, budget=RESEARCH_BUDGET
-                )
-            ]
         if strict:
             return keep[:count]
         return (keep or targets)[:count]
-
-
-# Buffer poses (the first, best sorted) searched again when the order's own moves do not
-# stay legal from any sampled pose, and the nodes of each quick search.
-RESEARCHED_BUFFERS = 3
-RESEARCH_BUDGET = 500

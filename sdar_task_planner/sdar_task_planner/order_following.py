@@ -140,28 +140,18 @@ def buffer_keeps_order(
     step: Iterable[tuple[int, bool]],
     oid: int,
     pose: Pose2,
-    *,
-    budget: int = 0,
 ) -> bool:
     """True when ``step`` with ``oid``'s buffer at ``pose`` keeps ``order``'s action count.
 
     The order counts on a buffer being free space; a real buffer pose can take the last
     free grasp of an object the order moves later, or leave ``oid`` itself boxed in.
-    With ``budget``, where the rest of the order is not legal with the buffer there, a
-    quick search with the buffer where it is may find another order as short.
     """
     model, loc, moves = order.model, order.loc, order.moves
     stepped = _after_step(model, loc, moves, list(step))
     if stepped is None:
         return False
     after, rest = stepped
-    placed = model.placed(room, objects, oid, pose)
-    if legal(placed, after, rest):
-        return True
-    if budget <= 0:
-        return False
-    again = search_order(placed, budget=budget, start=after, bound=len(rest) + 1, quick=True)
-    return again is not None and len(again[0]) <= len(rest)
+    return legal(model.placed(room, objects, oid, pose), after, rest)
 
 
 @dataclass(frozen=True, slots=True)
