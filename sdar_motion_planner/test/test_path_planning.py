@@ -1,0 +1,37 @@
+"""OMPL paths in the 12-DoF space: what the planner lets through is free at the checker's step."""
+
+import numpy as np
+from sdar_motion_planner.collision import CollisionScene
+from sdar_motion_planner.path_planning import PathOptions, densify, plan_path
+from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
+
+
+def _scene(cell):
+    objects = {i: ObjectSpec(i, Shape.BOX, (0.05, 0.05, 0.12)) for i in range(8)}
+    scene = CollisionScene(cell, objects, margin=0.004)
+    scene.set_object_poses({i: Pose2(-0.3 + 0.085 * i, 0.02 * (i % 3), 0.2 * i) for i in objects})
+    return scene
+
+
+def test_an_ompl_path_around_the_objects_is_free_at_the_checkers_resolution(cell):
+    scene = _scene(cell)
+    lo, hi = cell.planning_bounds()
+    home = np.concatenate([cell.home, cell.home])
+    rng = np.random.default_rng(2)
+    ends = home + rng.normal(0, 0.5, (4000, 12))
+    ends = ends[~scene.in_collision_batch(ends)]
+    planned = 0
+    for a, b in zip(ends[0::2], ends[1::2], strict=False):
+        if not scene.in_collision_batch(densify(np.stack([a, b]))).any():
+            continue  # the straight segment: OMPL is not asked
+        path = plan_path(scene, a, b, lower=lo, upper=hi, options=PathOptions(timeout=2.0))
+        if path is None:
+            continue
+        planned += 1
+        np.testing.assert_allclose(path[0], a)
+        np.testing.assert_allclose(path[-1], b)
+        assert len(path) > 2
+        assert not any(scene.in_collision_exhaustive(q) for q in densify(path, 0.02))
+        if planned == 3:
+            break
+    assert planned == 3
