@@ -6,6 +6,7 @@ from collections.abc import Mapping
 
 from sdar_task_planner.accounting import candidate_key
 from sdar_task_planner.arrangement import ObjectSpec, Pose2
+from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
 from sdar_task_planner.order_following import buffer_keeps_order
@@ -91,33 +92,72 @@ class BufferChoice(PlannerState):
         )
         return good
 
+    def _buffer_targets(
+        self,
+        candidate: SubTask,
+        oid: int,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        remaining: Mapping[int, Pose2],
+        unfinished: Mapping[int, Pose2],
+        extra: tuple[tuple[ObjectSpec, Pose2], ...],
+    ) -> tuple[list[Pose2], list[Pose2] | None] | None:
+        """Buffer poses for ``oid`` in ``candidate``, best first, and those that keep the order.
+
+        Sampled (``3 * buffer_candidates``), sorted by :meth:`_regraspable`, and checked
+        against the searched order (:meth:`_keeping_order`; None when the candidate does
+        not follow it). Once per step for a candidate's objects: the candidate with the
+        arms the other way round, and the second pass over a candidate, take the same
+        poses. None when no buffer is free.
+        """
+        key = (candidate_key(candidate), oid)
+        if key in self.buffers:
+            return self.buffers[key]
+        targets = sample_buffers(
+            self.objects[oid],
+            objects=self.objects,
+            occupied=remaining,
+            avoid_goals={j: p for j, p in unfinished.items() if j != oid},
+            limits=self.cell.tabletop,
+            near=self._buffer_near(oid, current, goal),
+            rng=self.rng,
+            count=3 * self.options.buffer_candidates,
+            extra_occupied=extra,
+            goal_margin=self._finger_room,
+        )
+        found = None
+        if targets:
+            targets = self._regraspable(oid, targets, remaining, extra, goal)
+            found = (targets, self._keeping_order(candidate, oid, targets))
+        self.buffers[key] = found
+        return found
+
     def _keeping_order(
-        self, candidate: SubTask, oid: int, targets: list[Pose2], *, strict: bool = False
-    ) -> list[Pose2]:
+        self, candidate: SubTask, oid: int, targets: list[Pose2]
+    ) -> list[Pose2] | None:
         """The ``targets`` with which the step keeps the searched order's action count.
 
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
         that takes the last free grasp of an object the order moves later, or boxes the
-        buffered object in, costs actions (``buffer_pose`` in the metrics). All of
-        ``targets`` when none keeps the count (none with ``strict``), or when the
-        candidate does not follow the order anyway. At most ``buffer_candidates``.
+        buffered object in, costs actions (``buffer_pose`` in the metrics). At most
+        ``buffer_candidates``; None when the candidate does not follow the order.
         (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
         far buffers kept it in the model, which knows no reach, and the arms could not
         take the objects on from there — two objects went goal → buffer → goal for 48
         steps.)
         """
-        count = self.options.buffer_candidates
         if self.order is None or candidate_key(candidate) not in self.keeping:
-            return targets[:count]
+            return None
         step = [
             (t.object_id, t.to_buffer)
             for t in (candidate.left, candidate.right)
             if t.object_id is not None
         ]
         room = grasp_room(self.cell)
-        keep = [
-            p for p in targets if buffer_keeps_order(room, self.objects, self.order, step, oid, p)
-        ]
-        if strict:
-            return keep[:count]
-        return (keep or targets)[:count]
+        keep: list[Pose2] = []
+        for p in targets:  # best first: the first ``buffer_candidates`` that keep it
+            if buffer_keeps_order(room, self.objects, self.order, step, oid, p):
+                keep.append(p)
+                if len(keep) == self.options.buffer_candidates:
+                    break
+        return keep

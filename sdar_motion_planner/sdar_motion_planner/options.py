@@ -12,7 +12,6 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 from sdar_task_planner.arrangement import Pose2
-from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
@@ -155,33 +154,21 @@ class OptionSelection(BufferChoice):
             oid = task.object_id
             if task.to_buffer:
                 extra = tuple((self.objects[o], p) for o, p in goal_targets)
-                targets = sample_buffers(
-                    self.objects[oid],
-                    objects=self.objects,
-                    occupied=remaining,
-                    avoid_goals={j: p for j, p in unfinished.items() if j != oid},
-                    limits=self.cell.tabletop,
-                    near=self._buffer_near(oid, current, goal),
-                    rng=self.rng,
-                    count=3 * self.options.buffer_candidates,
-                    extra_occupied=extra,
-                    goal_margin=self._finger_room,
+                found = self._buffer_targets(
+                    candidate, oid, current, goal, remaining, unfinished, extra
                 )
-                if not targets:
+                if found is None:
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
-                targets = self._regraspable(oid, targets, remaining, extra, goal)
-                targets = self._keeping_order(
-                    candidate,
-                    oid,
-                    targets,
-                    strict=self.options.allow_fallbacks and not allow_sequential,
-                )
-                if not targets:
-                    return (
-                        [],
-                        PassReason.BUFFER_POSE,
-                        f"no buffer for object {oid} keeps the searched order's action count",
-                    )
+                targets, keep = found
+                if keep is not None:
+                    if not keep and self.options.allow_fallbacks and not allow_sequential:
+                        return (
+                            [],
+                            PassReason.BUFFER_POSE,
+                            f"no buffer for object {oid} keeps the searched order's action count",
+                        )
+                    targets = keep or targets
+                targets = targets[: self.options.buffer_candidates]
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))

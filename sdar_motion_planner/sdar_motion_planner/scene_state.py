@@ -35,6 +35,8 @@ class PlannerState:
         openings: finger opening [m] each gripper was last left at.
         order: the task plan's searched order for the step being planned (or None) and
             ``keeping``: the candidates that follow it (their keys).
+        buffers: the buffer poses found for the step being planned, per candidate's
+            objects and buffered object (:meth:`~.buffer_choice.BufferChoice._buffer_targets`).
     """
 
     cell: Cell
@@ -49,6 +51,7 @@ class PlannerState:
     _grasps: dict[int, list[Grasp]]
     order: OrderState | None = None
     keeping: frozenset[tuple[tuple[int, bool], ...]] = frozenset()
+    buffers: dict[tuple, tuple[list[Pose2], list[Pose2] | None]]
 
     def _scene_state(
         self,

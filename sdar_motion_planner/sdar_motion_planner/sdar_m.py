@@ -94,6 +94,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             )
             for oid, spec in objects.items()
         }
+        self.buffers = {}
         # Finger opening [m] each gripper was last left at (fully open at start-up).
         self.openings = {arm: cell.gripper.max_opening for arm in ARMS}
 
@@ -155,6 +156,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         if not task_plan.candidates:
             return StepResult(StepStatus.INVALID_REQUEST, "the task plan has no candidates")
         self.order = task_plan.order
+        self.buffers = {}
         self.keeping = frozenset(
             candidate_key(c) for c in task_plan.candidates[: task_plan.keeping]
         )

@@ -463,8 +463,24 @@ class OrderModel:
         out._forget()
         k = self.index[oid]
         spec = objects[oid]
-        out.masks = [tuple(list(per) for per in m) for m in self.masks]
-        out.blocks_at_goal = [list(b) for b in self.blocks_at_goal]
+        # Copied where the buffer adds to them only (a few neighbours of 20-40 objects).
+        out.masks = list(self.masks)
+        out.blocks_at_goal = list(self.blocks_at_goal)
+        own_masks: set[int] = set()
+        own_blocks: set[int] = set()
+
+        def masks_of(i: int) -> tuple[list[tuple[int, int, int]], ...]:
+            if i not in own_masks:
+                own_masks.add(i)
+                out.masks[i] = tuple(list(per) for per in self.masks[i])
+            return out.masks[i]
+
+        def blocks_of(i: int) -> list[tuple[int, int]]:
+            if i not in own_blocks:
+                own_blocks.add(i)
+                out.blocks_at_goal[i] = list(self.blocks_at_goal[i])
+            return out.blocks_at_goal[i]
+
         reach = room.reach(spec)
         for m, other_id in enumerate(self.ids):
             if m == k:
@@ -478,13 +494,13 @@ class OrderModel:
                 if d <= room.reach(other) + spec.radius_xy:
                     mask = room.blocked(other, q, spec, pose, close=True)
                     if mask:
-                        out.masks[m][where_m].append((k, BUF, mask))
+                        masks_of(m)[where_m].append((k, BUF, mask))
                 if d <= reach + other.radius_xy:
                     mask = room.blocked(spec, pose, other, q, close=True)
                     if mask:
-                        out.masks[k][BUF].append((m, where_m, mask))
+                        masks_of(k)[BUF].append((m, where_m, mask))
                         if where_m == GOAL:
-                            out.blocks_at_goal[m].append((k, BUF))
+                            blocks_of(m).append((k, BUF))
         return out
 
     def moves(
