@@ -20,6 +20,14 @@ from .buffer_choice import BufferChoice
 from .grasps import fingers_clear
 from .motion_types import ArmOption, Idle, PassReason, Stage
 
+# Unfinished objects up to which an order's candidate whose buffers all break the order
+# waits for the order's other candidates. Up to 20 the searched orders are at or near
+# the optimum (A* runs there, order_search.EXACT_UP_TO) and keeping their count is what
+# the deferral buys (M20-dense 26 -> 25 actions); on 30-40 objects the orders are far from
+# any bound and the extra candidates tried cost step time (scale per-step median 0.200
+# -> 0.257 s, back to back, for 262 -> 257 actions).
+DEFER_UP_TO = 20
+
 _WHY = {
     PassReason.NO_GRASP_AT_START: "has no grasp with finger room at its start",
     PassReason.NO_GRASP_AT_GOAL: "has no grasp free at its start that has finger room at its goal",
@@ -132,7 +140,8 @@ class OptionSelection(BufferChoice):
         pairs that are only feasible one arm at a time. Without it (the first pass, when
         the fallbacks follow) a candidate of the searched order none of whose buffer poses
         keeps the order's count is passed over (``buffer_pose``): the order's other
-        candidates first, it comes back with any buffer in the second pass. Returns
+        candidates first, it comes back with any buffer in the second pass (on tables of
+        up to :data:`DEFER_UP_TO` unfinished objects). Returns
         (pairs, None, "") or ([], reason, message).
         """
         lifted = set(candidate.object_ids)
@@ -161,7 +170,8 @@ class OptionSelection(BufferChoice):
                     return [], PassReason.NO_BUFFER, f"no free buffer for object {oid}"
                 targets, keep = found
                 if keep is not None:
-                    if not keep and self.options.allow_fallbacks and not allow_sequential:
+                    defer = self.options.allow_fallbacks and not allow_sequential
+                    if not keep and defer and len(unfinished) <= DEFER_UP_TO:
                         return (
                             [],
                             PassReason.BUFFER_POSE,
