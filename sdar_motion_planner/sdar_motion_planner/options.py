@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 from sdar_task_planner.arrangement import Pose2
 from sdar_task_planner.geometry import footprints_conflict
+from sdar_task_planner.order_search import EXACT_UP_TO
 from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
 from .arm_ik import arm_ik
@@ -21,12 +22,12 @@ from .grasps import fingers_clear
 from .motion_types import ArmOption, Idle, PassReason, Stage
 
 # Unfinished objects up to which an order's candidate whose buffers all break the order
-# waits for the order's other candidates. Up to 20 the searched orders are at or near
-# the optimum (A* runs there, order_search.EXACT_UP_TO) and keeping their count is what
-# the deferral buys (M20-dense 26 -> 25 actions); on 30-40 objects the orders are far from
-# any bound and the extra candidates tried cost step time (scale per-step median 0.200
-# -> 0.257 s, back to back, for 262 -> 257 actions).
-DEFER_UP_TO = 20
+# waits for the order's other candidates: where the order search runs A*, its orders are
+# at or near the optimum and keeping their count is what the deferral buys (M20-dense
+# 26 -> 25 actions); on 30-40 objects the orders are far from any bound and the extra
+# candidates tried cost step time (scale per-step median 0.200 -> 0.257 s, back to back,
+# for 262 -> 257 actions).
+DEFER_UP_TO = EXACT_UP_TO
 
 _WHY = {
     PassReason.NO_GRASP_AT_START: "has no grasp with finger room at its start",

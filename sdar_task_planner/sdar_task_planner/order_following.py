@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from .arrangement import ObjectSpec, Pose2
 from .grasp_constraints import GraspRoom
 from .order_model import BUF, CUR, GOAL, OrderModel, OrderMove, legal, moved
-from .order_search import search_order
+from .order_search import ORDER_BUDGET, search_order
 from .step_schedule import flatten, scheduled
 
 
@@ -177,7 +177,7 @@ def plan_order(
     *,
     done: Iterable[int],
     footprint: Mapping[int, Iterable[int]],
-    budget: int = 6000,
+    budget: int = ORDER_BUDGET,
 ) -> tuple[OrderModel, tuple[int, ...], list[OrderMove], bool] | None:
     """The searched order from ``current`` (model, its state, moves, optimal in the model).
 

@@ -28,11 +28,14 @@ from .arrangement import ObjectSpec, Pose2
 from .grasp_constraints import GraspRoom
 from .order_model import GOAL, OrderModel, OrderMove
 
+# Nodes per search (SDAR-T's default ``order_budget``).
+ORDER_BUDGET = 6000
+
 
 def search_order(
     model: OrderModel,
     *,
-    budget: int = 6000,
+    budget: int = ORDER_BUDGET,
     start: tuple[int, ...] | None = None,
     bound: float = math.inf,
     exact_only: bool = False,

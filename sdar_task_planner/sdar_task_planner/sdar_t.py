@@ -33,6 +33,7 @@ from .dependency_graph import (
 from .grasp_constraints import GraspAnalysis, GraspRoom, analyse
 from .order_following import OrderState, keeps_count, next_steps, plan_order
 from .order_model import OrderModel, OrderMove, legal
+from .order_search import ORDER_BUDGET
 from .step_schedule import scheduled
 
 ARMS = ("left", "right")
@@ -204,7 +205,7 @@ class TaskPlannerOptions:
     mfvs_exact_limit: int = 20
     grasp_room: GraspRoom | None = field(default=None, compare=False, repr=False)
     order_search: bool = True
-    order_budget: int = 6000
+    order_budget: int = ORDER_BUDGET
 
 
 def _centroid_x(oid: int, current: Mapping[int, Pose2], goal: Mapping[int, Pose2]) -> float:
@@ -500,6 +501,7 @@ def _ordered_candidates(
     researched = 0
     for c in peeled:
         step = [(t.object_id, t.to_buffer) for t in (c.left, c.right) if t.object_id is not None]
+        # A twelfth of the budget (500 nodes by default) for each of three re-searches.
         budget = options.order_budget // 12 if researched < 3 else 0
         ok = keeps_count(model, loc, order, step)
         if not ok and budget:
