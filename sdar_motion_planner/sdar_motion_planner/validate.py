@@ -18,11 +18,15 @@ import numpy as np
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Instance, Pose2, wrap_angle
 from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+from sdar_task_planner.plan_format import ASYNC_MODE
 
 from .collision import CollisionScene, object_transform
 from .path_planning import TRAJECTORY_CHECK_RESOLUTION, densify
 
 ARMS = ("left", "right")
+# Joint speed [rad/s] under which an arm counts as at rest for its gripper (the driver
+# shim's limit for actuating a gripper).
+REST_SPEED = 0.01
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,79 +118,29 @@ def validate_plan(
                 f"{where}, t={t[k]:.3f} s",
                 "positions jump faster than the velocity limit allows (discontinuous trajectory)",
             )
-        moves = {m["arm"]: m for m in step.get("moves", [])}
-        for m in moves.values():
-            oid = int(m["object"])
-            if oid not in current:
-                raise PlanViolation(where, f"unknown object {oid}")
-            if not current[oid].close_to(
-                Pose2(*m["from"]), position_tol=o.position_tol, angle_tol=o.angle_tol
-            ):
-                raise PlanViolation(where, f"object {oid} is not where the move starts")
+        start = TableState(dict(current), {}, dict(openings))
+        queues: dict[str, list[Mapping[str, Any]]] = {arm: [] for arm in ARMS}
+        for m in step.get("moves", []):
+            if m.get("arm") not in queues or int(m["object"]) not in objects:
+                raise PlanViolation(where, f"move of an unknown arm or object: {dict(m)}")
+            queues[m["arm"]].append(m)
         events = sorted(step.get("gripper_events", []), key=lambda e: e["t"])
-        held: dict[str, tuple[int, np.ndarray]] = {}
-        on_table = dict(current)
-        # Finger openings change only through gripper events (an "open" while holding
-        # nothing pre-shapes the fingers to the grasp's opening).
-        pre = openings
-        segment_start = 0
-        for event in [*events, None]:
-            end = len(t) - 1 if event is None else int(np.searchsorted(t, event["t"] - 1e-9))
-            _set_scene(scene, on_table, held, pre)
-            _check_segment(
-                scene, q[segment_start : end + 1], t[segment_start : end + 1], o.resolution, where
+        if step.get("mode") == ASYNC_MODE:
+            _check_rest_at_events(t, qd, events, where)
+        state = check_timeline(
+            scene, instance, cell, t, q, events, start, where=where, options=o, moves=queues
+        )
+        if state.held:
+            held_ids = sorted(oid for oid, _ in state.held.values())
+            raise PlanViolation(where, f"step ends with objects still held: {held_ids}")
+        left = {arm: [int(m["object"]) for m in ms] for arm, ms in queues.items() if ms}
+        if left:
+            raise PlanViolation(
+                where, f"moves never carried out (no release at their target): {left}"
             )
-            segment_start = end
-            if event is None:
-                break
-            arm, oid = event["arm"], int(event["object"])
-            k = min(max(end, 0), len(t) - 1)
-            tcp = scene.tcp_pose(q[k], arm)
-            at = f"{where}, t={event['t']:.3f} s"
-            if event["action"] == "close":
-                spec = objects[oid]
-                obj = object_transform(spec, on_table[oid])
-                local = np.linalg.inv(obj) @ tcp
-                inside = (
-                    abs(local[2, 3]) <= 0.5 * spec.height
-                    and math.hypot(local[0, 3], local[1, 3]) <= 0.5 * spec.grasp_width
-                )
-                if not inside:
-                    raise PlanViolation(
-                        at, f"{arm} gripper closes at {tcp[:3, 3].round(3)}, not on object {oid}"
-                    )
-                held[arm] = (oid, np.linalg.inv(tcp) @ obj)
-                on_table.pop(oid)
-                pre[arm] = float(event.get("opening", spec.grasp_width))
-            elif event["action"] == "open" and arm not in held:
-                pre[arm] = float(event.get("opening", cell.gripper.max_opening))
-            elif event["action"] == "open":
-                if held[arm][0] != oid:
-                    raise PlanViolation(at, f"{arm} gripper opens but does not hold object {oid}")
-                obj = tcp @ held.pop(arm)[1]
-                spec = objects[oid]
-                tilt = math.degrees(math.acos(max(-1.0, min(1.0, obj[2, 2]))))
-                lift = obj[2, 3] - 0.5 * spec.height
-                if abs(lift) > 0.005 or tilt > 2.0:
-                    raise PlanViolation(
-                        at,
-                        f"object {oid} released {lift:+.3f} m off the table or tilted {tilt:.1f}°",
-                    )
-                pose = _pose_from_transform(obj)
-                target = Pose2(*moves[arm]["to"]) if arm in moves else None
-                if target is None or not pose.close_to(
-                    target, position_tol=o.position_tol, angle_tol=o.angle_tol
-                ):
-                    raise PlanViolation(
-                        at, f"object {oid} lands at {pose.as_list()}, not at the move's target"
-                    )
-                on_table[oid] = pose
-                pre[arm] = float(event.get("opening", cell.gripper.max_opening))
-            else:
-                raise PlanViolation(at, f"unknown gripper action {event['action']!r}")
-        if held:
-            raise PlanViolation(where, f"step ends with objects still held: {sorted(held)}")
-        current = on_table
+        if step.get("mode") == ASYNC_MODE:
+            check_delays(scene, instance, cell, t, q, qd, events, start, where=where, options=o)
+        current, openings = state.on_table, state.openings
         try:
             check_arrangement(objects, current, cell.tabletop, name=f"after {where}")
         except InfeasibleError as err:
@@ -201,6 +155,261 @@ def validate_plan(
                 f"{math.degrees(abs(wrap_angle(pose.theta - g.theta))):.1f}° "
                 "from its goal",
             )
+
+
+@dataclass(slots=True)
+class TableState:
+    """Where the objects are at one instant of a plan.
+
+    Attributes:
+        on_table: id → pose of every object standing on the table.
+        held: arm → (object id, (4, 4) pose of the object in the TCP frame).
+        openings: arm → finger opening [m] of its last gripper event.
+    """
+
+    on_table: dict[int, Pose2]
+    held: dict[str, tuple[int, np.ndarray]]
+    openings: dict[str, float]
+
+    def copy(self) -> TableState:
+        """An independent copy."""
+        return TableState(dict(self.on_table), dict(self.held), dict(self.openings))
+
+
+def check_timeline(
+    scene: CollisionScene,
+    instance: Instance,
+    cell: Cell,
+    t: np.ndarray,
+    q: np.ndarray,
+    events: list[Mapping[str, Any]],
+    state: TableState,
+    *,
+    where: str,
+    options: ValidationOptions,
+    moves: dict[str, list[Mapping[str, Any]]] | None = None,
+    collisions: bool = True,
+) -> TableState:
+    """Check both arms along ``q`` (N, 12) at times ``t`` with ``events`` (sorted by time).
+
+    Between events: collisions at the checker's joint resolution, held objects attached
+    (skipped with ``collisions=False``, which only follows the events). At a ``close``:
+    the object stands on the table and the TCP lies inside it; at an ``open`` of a held
+    object: the object lands flat on the table, apart from every other object. With
+    ``moves`` (arm → its moves in order, consumed here), each grasp is of the arm's next
+    move's object where the move starts, each release at its target.
+
+    Returns:
+        The state after the last event.
+
+    Raises:
+        PlanViolation: the first problem, with its time.
+    """
+    o = options
+    objects = instance.objects
+    on_table, held, openings = dict(state.on_table), dict(state.held), dict(state.openings)
+    segment_start = 0
+    for event in [*events, None]:
+        end = len(t) - 1 if event is None else int(np.searchsorted(t, event["t"] - 1e-9))
+        end = min(max(end, 0), len(t) - 1)
+        if collisions:
+            _set_scene(scene, on_table, held, openings)
+            _check_segment(
+                scene, q[segment_start : end + 1], t[segment_start : end + 1], o.resolution, where
+            )
+        segment_start = end
+        if event is None:
+            break
+        arm, oid = event["arm"], int(event["object"])
+        tcp = scene.tcp_pose(q[end], arm)
+        at = f"{where}, t={event['t']:.3f} s"
+        queue = None if moves is None else moves.get(arm, [])
+        if event["action"] == "close":
+            if arm in held:
+                raise PlanViolation(at, f"{arm} gripper closes while holding object {held[arm][0]}")
+            if oid not in on_table:
+                holder = [a for a, (h, _) in held.items() if h == oid]
+                why = f"held by the {holder[0]} arm" if holder else "unknown"
+                raise PlanViolation(at, f"{arm} gripper closes on object {oid}, which is {why}")
+            if queue is not None:
+                if not queue or int(queue[0]["object"]) != oid:
+                    nxt = int(queue[0]["object"]) if queue else None
+                    raise PlanViolation(
+                        at, f"{arm} gripper closes on object {oid}; its next move is of {nxt}"
+                    )
+                if not on_table[oid].close_to(
+                    Pose2(*queue[0]["from"]), position_tol=o.position_tol, angle_tol=o.angle_tol
+                ):
+                    raise PlanViolation(at, f"object {oid} is not where the move starts")
+            spec = objects[oid]
+            obj = object_transform(spec, on_table[oid])
+            local = np.linalg.inv(obj) @ tcp
+            inside = (
+                abs(local[2, 3]) <= 0.5 * spec.height
+                and math.hypot(local[0, 3], local[1, 3]) <= 0.5 * spec.grasp_width
+            )
+            if not inside:
+                raise PlanViolation(
+                    at, f"{arm} gripper closes at {tcp[:3, 3].round(3)}, not on object {oid}"
+                )
+            held[arm] = (oid, np.linalg.inv(tcp) @ obj)
+            on_table.pop(oid)
+            openings[arm] = float(event.get("opening", spec.grasp_width))
+        elif event["action"] == "open" and arm not in held:
+            openings[arm] = float(event.get("opening", cell.gripper.max_opening))
+        elif event["action"] == "open":
+            if held[arm][0] != oid:
+                raise PlanViolation(at, f"{arm} gripper opens but does not hold object {oid}")
+            obj = tcp @ held.pop(arm)[1]
+            spec = objects[oid]
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, obj[2, 2]))))
+            lift = obj[2, 3] - 0.5 * spec.height
+            if abs(lift) > 0.005 or tilt > 2.0:
+                raise PlanViolation(
+                    at, f"object {oid} released {lift:+.3f} m off the table or tilted {tilt:.1f}°"
+                )
+            pose = _pose_from_transform(obj)
+            if queue is not None:
+                target = Pose2(*queue[0]["to"]) if queue else None
+                if target is None or not pose.close_to(
+                    target, position_tol=o.position_tol, angle_tol=o.angle_tol
+                ):
+                    raise PlanViolation(
+                        at, f"object {oid} lands at {pose.as_list()}, not at the move's target"
+                    )
+                queue.pop(0)
+            on_table[oid] = pose
+            try:  # nothing is put down on a spot another object still occupies
+                check_arrangement(objects, on_table, cell.tabletop, name=f"object {oid} released")
+            except InfeasibleError as err:
+                raise PlanViolation(at, str(err)) from None
+            openings[arm] = float(event.get("opening", cell.gripper.max_opening))
+        else:
+            raise PlanViolation(at, f"unknown gripper action {event['action']!r}")
+    return TableState(on_table, held, openings)
+
+
+def _check_rest_at_events(
+    t: np.ndarray, qd: np.ndarray, events: list[Mapping[str, Any]], where: str
+) -> None:
+    """In an asynchronous block each gripper acts with its own arm at rest."""
+    for e in events:
+        k = ARMS.index(e["arm"])
+        v = np.array([np.interp(e["t"], t, qd[:, j]) for j in range(6 * k, 6 * k + 6)])
+        if np.abs(v).max() > REST_SPEED:
+            raise PlanViolation(
+                f"{where}, t={e['t']:.3f} s",
+                f"{e['arm']} gripper acts while its arm moves at {np.abs(v).max():.3f} rad/s",
+            )
+
+
+def arm_moving(qd: np.ndarray, arm: str) -> np.ndarray:
+    """(N,) True where ``arm`` moves (faster than :data:`REST_SPEED`)."""
+    k = ARMS.index(arm)
+    return np.abs(qd[:, 6 * k : 6 * k + 6]).max(axis=1) > REST_SPEED
+
+
+def wait_points(
+    t: np.ndarray, qd: np.ndarray, events: list[Mapping[str, Any]], arm: str
+) -> list[float]:
+    """Where ``arm`` may wait for the other arm: its first motion, and after each gripper event.
+
+    These are the coordination points of an asynchronous block: the driver shim starts
+    an arm's motion at one only once every blocking event (:func:`blocking_events`) of
+    the other arm up to that plan time is confirmed.
+    """
+    moving = arm_moving(qd, arm)
+    out = []
+    for start in [t[0], *(float(e["t"]) for e in events if e["arm"] == arm)]:
+        k = int(np.searchsorted(t, start - 1e-9))
+        later = np.flatnonzero(moving[k:])
+        if len(later):
+            out.append(float(t[max(k + int(later[0]) - 1, k)]))
+    return sorted(set(out))
+
+
+def blocking_events(events: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The events the other arm waits for: grasps, and releases of a held object.
+
+    An ``open`` while holding nothing only pre-shapes the fingers for the next grasp;
+    the arm moves on without waiting for it (fingers still closing in are narrower).
+    """
+    holding: dict[str, bool] = {}
+    out = []
+    for e in sorted(events, key=lambda e: e["t"]):
+        if e["action"] == "close" or holding.get(e["arm"], False):
+            out.append(e)
+        holding[e["arm"]] = e["action"] == "close"
+    return out
+
+
+def check_delays(
+    scene: CollisionScene,
+    instance: Instance,
+    cell: Cell,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    events: list[Mapping[str, Any]],
+    start: TableState,
+    *,
+    where: str,
+    options: ValidationOptions,
+    after: float = -math.inf,
+) -> None:
+    """An asynchronous block stays collision-free when a gripper is late.
+
+    When arm X's gripper acting at ``a`` (a blocking event) takes longer than planned,
+    X stands at its pose of ``a`` while the other arm Y goes on to its first wait point
+    ``N`` at or after ``a`` (the shim's coordination: Y starts a motion only once X's
+    blocking events up to it are confirmed); then Y stands at its pose of ``N`` while X
+    catches up. Both are checked for every blocking event during which Y moves (and
+    whose N is at or after ``after`` [s]): (a) Y along its plan over [a, N] against X
+    frozen, (b) X along its plan over [a, N] against Y frozen at N, with Y's gripper
+    events up to N done.
+
+    Raises:
+        PlanViolation: naming the event and the case.
+    """
+    blocking = blocking_events(events)
+    for x in ARMS:
+        y = ARMS[1 - ARMS.index(x)]
+        ky, kx = 6 * ARMS.index(y), 6 * ARMS.index(x)
+        waits_y = wait_points(t, qd, events, y)
+        moving_y = arm_moving(qd, y)
+        for a in sorted({float(e["t"]) for e in blocking if e["arm"] == x}):
+            n = next((w for w in waits_y if w >= a - 1e-9), float(t[-1]))
+            if n < after:
+                continue
+            i0 = int(np.searchsorted(t, a - 1e-9))
+            i1 = int(np.searchsorted(t, n - 1e-9))
+            if i1 <= i0 or not moving_y[i0 : i1 + 1].any():
+                continue
+            before = [e for e in events if e["t"] <= a + 1e-9]
+            y_events = [e for e in events if e["arm"] == y and a + 1e-9 < e["t"] <= n + 1e-9]
+            x_events = [e for e in events if e["arm"] == x and a + 1e-9 < e["t"] <= n + 1e-9]
+            tw = t[i0 : i1 + 1]
+            at = f"{where}, {x} gripper at t={a:.3f} s late"
+            state = check_timeline(
+                scene, instance, cell, t, q, before, start, where=at, options=options,
+                collisions=False,
+            )  # fmt: skip
+            frozen_x = q[i0 : i1 + 1].copy()
+            frozen_x[:, kx : kx + 6] = q[i0, kx : kx + 6]
+            check_timeline(
+                scene, instance, cell, tw, frozen_x, y_events, state,
+                where=f"{at}, {y} arm going on", options=options,
+            )  # fmt: skip
+            ahead = check_timeline(
+                scene, instance, cell, t, q, y_events, state, where=at, options=options,
+                collisions=False,
+            )  # fmt: skip
+            frozen_y = q[i0 : i1 + 1].copy()
+            frozen_y[:, ky : ky + 6] = q[i1, ky : ky + 6]
+            check_timeline(
+                scene, instance, cell, tw, frozen_y, x_events, ahead,
+                where=f"{at}, {x} arm catching up", options=options,
+            )  # fmt: skip
 
 
 def _set_scene(scene: CollisionScene, on_table, held, openings) -> None:

@@ -14,6 +14,12 @@ from .compact_trajectory import compact_document, expand_document
 from .file_schemas import check_document, read_text_input
 
 PLAN_FORMAT = "sdar-plan/1"
+# The versioned extension for asynchronous plans: the document's ``timelines`` header
+# names it, and each of its steps of mode ASYNC_MODE is a block in which the two arms
+# follow their own timelines on one clock (a gripper acts with its own arm at rest, the
+# other arm may move; see README "Asynchronous plans").
+TIMELINES_FORMAT = "sdar-timelines/1"
+ASYNC_MODE = "asynchronous"
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,383 @@
+"""Asynchronous plans (``sdar-timelines/1``): each arm on its own timeline.
+
+A synchronous SDAR plan starts both arms' parts of a step together and ends the step
+when the slower arm is done. Here each arm's part of each step (its *chunk*: the
+step's columns of that arm from its first motion to its last, with its gripper events)
+is moved as early as its own previous chunk, the objects and the other arm allow:
+
+- an arm's chunks keep their order; an arm stands still between them;
+- a grasp or release waits until the other arm has let go of that object, or of an
+  object whose footprint it touches (and moved on);
+- the two arms' timelines, objects following the grippers, are collision-free at their
+  actual times (:func:`.validate.check_timeline`), and stay so when a gripper is late
+  (:func:`.validate.check_delays`: the coordination the driver shim keeps).
+
+A step's chunks go at their earliest if feasible, else as early before the synchronous
+start as stays feasible (searched from it backwards). When none is, the step runs as
+planned, synchronously, after both arms have finished: the current *block* ends there
+(both arms at rest, nothing held) and a new one begins. A block of several steps is a
+plan step of mode ``asynchronous``: one 12-DoF trajectory on the block's clock with
+each arm's gripper events (the acting arm at rest), its moves in the order they are
+carried out; a block of one step is that step unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from sdar_description.cell import Cell
+from sdar_task_planner.arm_activity import arm_idle_fractions
+from sdar_task_planner.arrangement import Instance, Pose2
+from sdar_task_planner.geometry import footprint_distance
+from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
+
+from .collision import CollisionScene
+from .validate import (
+    ARMS,
+    REST_SPEED,
+    PlanViolation,
+    TableState,
+    ValidationOptions,
+    check_delays,
+    check_timeline,
+)
+
+# Sample period of the asynchronous timelines [s] (the planner's trajectories are
+# sampled at 10 ms).
+DT = 0.01
+# Footprints closer than this [m] make two gripper events depend on each other: the
+# later one in the synchronous plan stays after the other arm has let go.
+RELATED_GAP = 0.03
+# Step [s] of the search for a step's start between the synchronous and the earliest.
+SCAN_STEP = 0.25
+
+
+@dataclass(slots=True)
+class Chunk:
+    """One arm's part of one synchronous step, on the :data:`DT` grid from 0.
+
+    Attributes:
+        arm, step: whose and which step's.
+        q, qd, qdd: (n, 6) positions, velocities, accelerations.
+        events: its gripper events, ``t`` relative to the chunk's start.
+        moves: its moves in the step.
+        offset: samples from the step's start to the chunk's start.
+    """
+
+    arm: str
+    step: int
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    events: list[dict[str, Any]]
+    moves: list[dict[str, Any]]
+    offset: int
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.q)
+
+
+def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
+    """``arm``'s chunk of a synchronous step; None when the arm neither moves nor acts."""
+    traj = step["trajectory"]
+    t = np.asarray(traj["t"], dtype=float)
+    k = 6 * ARMS.index(arm)
+    cols = slice(k, k + 6)
+    q = np.asarray(traj["q"], dtype=float)[:, cols]
+    qd = np.asarray(traj["qd"], dtype=float)[:, cols]
+    qdd = np.asarray(traj.get("qdd", np.zeros((len(t), 12))), dtype=float)[:, cols]
+    own = sorted(
+        (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
+    )
+    moving = np.flatnonzero(np.abs(qd).max(axis=1) > REST_SPEED)
+    if not len(moving) and not own:
+        return None
+    first = max(int(moving[0]) - 1, 0) if len(moving) else len(t) - 1
+    last = min(int(moving[-1]) + 1, len(t) - 1) if len(moving) else 0
+    # An open before the arm's first grasp only pre-shapes the fingers: it moves with the
+    # chunk's start. Any other event keeps its place inside the chunk.
+    first_close = next((e["t"] for e in own if e["action"] == "close"), math.inf)
+    fixed = [e["t"] for e in own if not (e["action"] == "open" and e["t"] < first_close)]
+    if fixed:
+        first = min(first, int(np.searchsorted(t, min(fixed) - 1e-9)))
+        if max(fixed) > t[last] - 1e-9:
+            last = len(t) - 1
+    last = max(last, first)
+    t0 = t[first]
+    n = math.ceil((t[last] - t0) / DT - 1e-9) + 1
+    grid = np.minimum(t0 + DT * np.arange(n), t[last])
+
+    def resample(values: np.ndarray, *, rest_end: bool) -> np.ndarray:
+        out = np.stack([np.interp(grid, t, values[:, j]) for j in range(6)], axis=1)
+        if rest_end:
+            out[0] = 0.0 if first == 0 or np.abs(qd[first]).max() <= REST_SPEED else out[0]
+            out[-1] = 0.0
+        return out
+
+    events = []
+    for e in own:
+        r = max(0.0, float(e["t"]) - t0)
+        events.append({**e, "t": round(math.ceil(r / DT - 1e-6) * DT, 6)})
+    moves = [dict(m) for m in step.get("moves", []) if m["arm"] == arm]
+    return Chunk(
+        arm,
+        int(step["index"]),
+        resample(q, rest_end=False),
+        resample(qd, rest_end=True),
+        resample(qdd, rest_end=True),
+        events,
+        moves,
+        round(t0 / DT),
+    )
+
+
+@dataclass(slots=True)
+class _Block:
+    """The block being built: each arm's chunks at their start samples."""
+
+    q0: np.ndarray
+    state: TableState
+    chunks: list[tuple[int, Chunk]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+
+    def free(self, arm: str) -> int:
+        """Sample at which ``arm`` has finished its last chunk."""
+        ends = [s + c.n - 1 for s, c in self.chunks if c.arm == arm]
+        return max(ends, default=0)
+
+    def end(self) -> int:
+        return max((s + c.n - 1 for s, c in self.chunks), default=0)
+
+    def arrays(
+        self, extra: list[tuple[int, Chunk]] = ()
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """t, q, qd, qdd (both arms, each holding between its chunks) and the events."""
+        chunks = sorted([*self.chunks, *extra], key=lambda sc: sc[0])
+        n = max((s + c.n for s, c in chunks), default=1)
+        t = DT * np.arange(n)
+        q = np.repeat(self.q0[None, :], n, axis=0)
+        qd = np.zeros((n, 12))
+        qdd = np.zeros((n, 12))
+        events = []
+        for arm in ARMS:
+            k = 6 * ARMS.index(arm)
+            cols = slice(k, k + 6)
+            for s, c in (sc for sc in chunks if sc[1].arm == arm):
+                q[s : s + c.n, cols] = c.q
+                q[s + c.n :, cols] = c.q[-1]
+                qd[s : s + c.n, cols] = c.qd
+                qdd[s : s + c.n, cols] = c.qdd
+                events += [{**e, "t": round(DT * s + e["t"], 6)} for e in c.events]
+        events.sort(key=lambda e: (e["t"], ARMS.index(e["arm"])))
+        return t, q, qd, qdd, events
+
+
+class AsyncScheduler:
+    """Turns a synchronous plan into blocks of asynchronous timelines.
+
+    Args:
+        instance: the instance the plan solves.
+        cell: the cell.
+        options: the checker's tolerances (the validator's defaults).
+    """
+
+    def __init__(
+        self, instance: Instance, cell: Cell, options: ValidationOptions | None = None
+    ) -> None:
+        self.instance, self.cell = instance, cell
+        self.options = options or ValidationOptions()
+        self.scene = CollisionScene(cell, instance.objects)
+        self.checks = 0
+
+    def _event_pose(self, event: Mapping[str, Any], moves: list[dict[str, Any]]) -> Pose2:
+        move = next(m for m in moves if int(m["object"]) == int(event["object"]))
+        return Pose2(*move["from" if event["action"] == "close" else "to"])
+
+    def _earliest(self, block: _Block, chunk: Chunk, others: list[tuple[int, Chunk]]) -> int:
+        """First start sample of ``chunk`` after its arm and every related event allow."""
+        start = block.free(chunk.arm)
+        objects = self.instance.objects
+        for e in chunk.events:
+            if e["action"] == "open" and not any(
+                int(m["object"]) == int(e["object"]) for m in chunk.moves
+            ):
+                continue  # a pre-shape
+            pose = self._event_pose(e, chunk.moves)
+            oid = int(e["object"])
+            for s, other in others:
+                for f in other.events:
+                    if not any(int(m["object"]) == int(f["object"]) for m in other.moves):
+                        continue
+                    foid = int(f["object"])
+                    related = foid == oid or (
+                        footprint_distance(
+                            objects[oid], pose, objects[foid], self._event_pose(f, other.moves)
+                        )
+                        < RELATED_GAP
+                    )
+                    if related:
+                        k = round(f["t"] / DT)
+                        moving = np.flatnonzero(np.abs(other.qd[k:]).max(axis=1) > REST_SPEED)
+                        let_go = s + k + (int(moving[0]) if len(moving) else other.n - 1 - k)
+                        start = max(start, let_go - round(e["t"] / DT))
+        return start
+
+    def _feasible(self, block: _Block, trial: list[tuple[int, Chunk]]) -> bool:
+        """The block with ``trial`` added stays collision-free and robust to late grippers."""
+        self.checks += 1
+        t, q, qd, _, events = block.arrays(trial)
+        w0 = min(s for s, _ in trial)
+        before = [e for e in events if e["t"] < t[w0] - 1e-9]
+        inside = [e for e in events if e["t"] >= t[w0] - 1e-9]
+        o = self.options
+        try:
+            state = check_timeline(
+                self.scene, self.instance, self.cell, t, q, before, block.state,
+                where="schedule", options=o, collisions=False,
+            )  # fmt: skip
+            check_timeline(
+                self.scene, self.instance, self.cell, t[w0:], q[w0:], inside, state,
+                where="schedule", options=o,
+            )  # fmt: skip
+            check_delays(
+                self.scene, self.instance, self.cell, t, q, qd, events, block.state,
+                where="schedule", options=o, after=float(t[w0]),
+            )  # fmt: skip
+        except PlanViolation:
+            return False
+        return True
+
+    def schedule(self, plan: Mapping[str, Any]) -> dict[str, Any]:
+        """The asynchronous plan document of a synchronous, successful ``plan``.
+
+        Raises:
+            ValueError: the plan failed, has no trajectories, or is already asynchronous.
+        """
+        steps = list(plan.get("steps", []))
+        if not plan.get("success") or not steps or any(not s.get("trajectory") for s in steps):
+            raise ValueError("only a successful plan with trajectories can be made asynchronous")
+        if any(s.get("mode") == ASYNC_MODE for s in steps):
+            raise ValueError("the plan is asynchronous already")
+        wall = time.perf_counter()
+        q0 = np.asarray(steps[0]["trajectory"]["q"][0], dtype=float)
+        openings = dict.fromkeys(ARMS, self.cell.gripper.max_opening)
+        block = _Block(q0, TableState(dict(self.instance.start), {}, openings))
+        blocks: list[_Block] = []
+        for step in steps:
+            chunks = [c for arm in ARMS if (c := chunk_of(step, arm)) is not None]
+            placed = self._place(block, chunks) if block.chunks and chunks else None
+            if placed is None:  # the step as planned, after both arms have finished
+                if block.steps:
+                    blocks.append(block)
+                    block = self._next_block(block)
+                placed = [(c.offset, c) for c in chunks]
+                if placed and not self._feasible(block, placed):
+                    # Not robust to a late gripper on its own timelines (e.g. one arm
+                    # acting while the other moves): the step stays synchronous, alone.
+                    block.chunks += placed
+                    block.steps.append(step)
+                    blocks.append(block)
+                    block = self._next_block(block)
+                    continue
+            block.chunks += placed
+            block.steps.append(step)
+        if block.steps:
+            blocks.append(block)
+        out_steps = [self._block_step(b, k) for k, b in enumerate(blocks)]
+        doc = dict(plan)
+        doc["steps"] = out_steps
+        doc["timelines"] = {
+            "format": TIMELINES_FORMAT,
+            "sample_period_s": DT,
+            "synchronous_steps": len(steps),
+            "blocks": len(out_steps),
+            "schedule_time_s": round(time.perf_counter() - wall, 4),
+            "checks": self.checks,
+        }
+        metrics = dict(plan.get("metrics", {}))
+        metrics["synchronous_makespan_s"] = metrics.get("makespan_s")
+        metrics["makespan_s"] = round(sum(s["trajectory"]["t"][-1] for s in out_steps), 4)
+        metrics["arm_idle_fraction"] = arm_idle_fractions(out_steps)
+        doc["metrics"] = metrics
+        return doc
+
+    def _next_block(self, block: _Block) -> _Block:
+        """An empty block starting where ``block`` ends (both arms and every object)."""
+        t, q, _, _, events = block.arrays()
+        state = check_timeline(
+            self.scene, self.instance, self.cell, t, q, events, block.state,
+            where="schedule", options=self.options, collisions=False,
+        )  # fmt: skip
+        return _Block(q[-1].copy(), state)
+
+    def _place(self, block: _Block, chunks: list[Chunk]) -> list[tuple[int, Chunk]] | None:
+        """Start samples for this step's chunks inside ``block``, or None (synchronous).
+
+        Both chunks at their earliest first; else, from the synchronous start, earlier by
+        :data:`SCAN_STEP` at a time while the block stays feasible (the latest feasible
+        kept). The motions were planned against each other's simultaneous motion, so the
+        feasible starts lie next to the synchronous one.
+        """
+        sync = block.end()
+        earliest = {}
+        for c in chunks:
+            others = [(s, o) for s, o in block.chunks if o.arm != c.arm]
+            earliest[c.arm] = self._earliest(block, c, others)
+
+        def trial_at(shift: int) -> list[tuple[int, Chunk]]:
+            return [(max(earliest[c.arm], sync + c.offset - shift), c) for c in chunks]
+
+        most = max(sync + c.offset - earliest[c.arm] for c in chunks)
+        if most <= 0:
+            return None
+        if self._feasible(block, trial_at(most)):
+            return trial_at(most)
+        best, step = None, round(SCAN_STEP / DT)
+        for shift in range(step, most, step):
+            trial = trial_at(shift)
+            if not self._feasible(block, trial):
+                break
+            best = trial
+        return best
+
+    def _block_step(self, block: _Block, index: int) -> dict[str, Any]:
+        if len(block.steps) == 1:
+            return {**block.steps[0], "index": index}
+        t, q, qd, qdd, events = block.arrays()
+        # The n-th grasp of an object by an arm carries out that arm's n-th move of it.
+        closes: dict[tuple[str, int], list[float]] = {}
+        for e in events:
+            if e["action"] == "close":
+                closes.setdefault((e["arm"], int(e["object"])), []).append(e["t"])
+        keyed = []
+        for m in (m for s in block.steps for m in s.get("moves", [])):
+            times = closes.get((m["arm"], int(m["object"])), [])
+            keyed.append((times.pop(0) if times else math.inf, len(keyed), m))
+        moves = [m for _, _, m in sorted(keyed, key=lambda k: k[:2])]
+        return {
+            "index": index,
+            "mode": ASYNC_MODE,
+            "kind": "async",
+            "plan_time_s": round(sum(float(s.get("plan_time_s", 0.0)) for s in block.steps), 6),
+            "moves": moves,
+            "steps": [int(s["index"]) for s in block.steps],
+            "trajectory": {
+                "t": [round(float(v), 6) for v in t],
+                "q": q.round(6).tolist(),
+                "qd": qd.round(6).tolist(),
+                "qdd": qdd.round(6).tolist(),
+            },
+            "gripper_events": events,
+        }
+
+
+def make_asynchronous(plan: Mapping[str, Any], instance: Instance, cell: Cell) -> dict[str, Any]:
+    """The ``sdar-timelines/1`` version of a synchronous plan (see the module doc)."""
+    return AsyncScheduler(instance, cell).schedule(plan)
