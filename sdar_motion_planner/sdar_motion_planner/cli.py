@@ -7,6 +7,7 @@ Subcommands: ``generate``, ``plan`` (``--task-only`` for SDAR-T alone),
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 from pathlib import Path
@@ -146,6 +147,18 @@ def _plan_full(args: argparse.Namespace, instance) -> int:
         motion_options=MotionOptions(allow_fallbacks=not args.no_fallbacks),
     )
     doc = result.document(instance, cell)
+    timed = ""
+    if args.asynchronous and result.success:
+        from .async_schedule import make_asynchronous
+
+        doc = make_asynchronous(json.loads(json.dumps(doc)), instance, cell)
+        tl = doc["timelines"]
+        timed = (
+            f"; asynchronous: {tl['synchronous_steps']} steps as {tl['blocks']} blocks, makespan "
+            f"{doc['metrics']['makespan_s']:.1f} s (synchronous "
+            f"{doc['metrics']['synchronous_makespan_s']:.1f} s), scheduled in "
+            f"{tl['schedule_time_s']:.2f} s"
+        )
     write_plan(doc, args.out, compact=args.compact)
     if args.figures:
         figures.write_plan_figures(doc, instance, args.figures, cell=cell)
@@ -155,7 +168,7 @@ def _plan_full(args: argparse.Namespace, instance) -> int:
     print(
         f"SUCCEEDED: {m['steps']} steps (lower bound {m['step_lower_bound']}), "
         f"{m['actions']} actions, makespan {m['makespan_s']:.1f} s, planning "
-        f"{m['plan_time_s']:.2f} s (IK {m['ik_time_s']:.2f} s); modes {m['modes']}; "
+        f"{m['plan_time_s']:.2f} s (IK {m['ik_time_s']:.2f} s); modes {m['modes']}{timed}; "
         f"wrote {args.out}"
     )
     return 0
@@ -225,6 +238,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-fallbacks",
         action="store_true",
         help="synchronous motion only (no ARMUNTANGLE, no sequential mode)",
+    )
+    plan.add_argument(
+        "--async",
+        dest="asynchronous",
+        action="store_true",
+        help="per-arm timelines (sdar-timelines/1): each arm starts its next move as early "
+        "as the objects, the other arm and a late gripper allow",
     )
     plan.add_argument(
         "--compact",

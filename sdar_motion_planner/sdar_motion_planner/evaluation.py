@@ -9,7 +9,10 @@ Methods, each run on the same instances in the same run:
   buffers, split across the two arms; :mod:`sdar_task_planner.baseline`) + plain
   motion generation (the paper's "Baseline TP + cuRobo");
 - ``baseline_sdar_m``: the baseline task planner + SDAR-M (the paper's "Baseline TP +
-  SDAR-M": same motion planner, so the difference is the task planner's).
+  SDAR-M": same motion planner, so the difference is the task planner's);
+- ``sdar_async``: the SDAR plan made asynchronous (:mod:`.async_schedule`, per-arm
+  timelines, ``sdar-timelines/1``); its row keeps the synchronous plan's makespan
+  (``synchronous_makespan_s``) beside its own, so both are of the same plan.
 
 Every successful plan is checked by the independent plan checker (``sdar validate``);
 a plan that fails it counts as a failure. Every SDAR plan is then replayed headless in
@@ -39,9 +42,15 @@ METHODS: dict[str, dict[str, Any]] = {
     "sdar_t_plain": {"task": "sdar_t", "fallbacks": False, "label": "SDAR-T + plain MP"},
     "baseline_plain": {"task": "baseline", "fallbacks": False, "label": "Baseline TP + plain MP"},
     "baseline_sdar_m": {"task": "baseline", "fallbacks": True, "label": "Baseline TP + SDAR-M"},
+    "sdar_async": {
+        "task": "sdar_t",
+        "fallbacks": True,
+        "asynchronous": True,
+        "label": "SDAR async",
+    },
 }
 # Methods whose plans are replayed in the mesh simulation.
-REPLAYED = ("sdar",)
+REPLAYED = ("sdar", "sdar_async")
 SUITES = ("quick", "paper", "scale", "dense")
 
 
@@ -188,8 +197,14 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
     wall = time.perf_counter() - t0
     valid, outcome = False, "not checked (planning failed)"
     document = None
+    schedule_time = 0.0
     if result.success:
         document = json.loads(json.dumps(result.document(instance, cell)))
+        if spec.get("asynchronous"):
+            from .async_schedule import make_asynchronous
+
+            document = make_asynchronous(document, instance, cell)
+            schedule_time = document["timelines"]["schedule_time_s"]
         try:
             validate_plan(instance, document, cell)
             valid, outcome = True, "valid"
@@ -204,7 +219,12 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
             explain_contacts(cell, replayed)
         except Exception as err:  # recorded with the plan; the suite goes on
             replayed = {"holds": False, "error": f"{type(err).__name__}: {err}"}
-    m = result.metrics
+    m = dict(result.metrics)
+    if document is not None and spec.get("asynchronous"):
+        m.update(
+            {k: document["metrics"][k] for k in ("makespan_s", "arm_idle_fraction")},
+            synchronous_makespan_s=document["metrics"]["synchronous_makespan_s"],
+        )
     return {
         "case": case.name,
         "category": case.category,
@@ -228,8 +248,11 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
             m["step_lower_bound"], dual_reference
         ),
         "makespan_s": m["makespan_s"],
+        "synchronous_makespan_s": m.get("synchronous_makespan_s", m["makespan_s"]),
         "arm_idle_fraction": m["arm_idle_fraction"],
-        "plan_time_s": round(wall, 4),
+        "blocks": len(document["steps"]) if document is not None else None,
+        "schedule_time_s": schedule_time,
+        "plan_time_s": round(wall + schedule_time, 4),
         "step_plan_times_s": m["step_plan_times_s"],
         "ik_time_s": m["ik_time_s"],
         "motion_time_s": m["motion_time_s"],

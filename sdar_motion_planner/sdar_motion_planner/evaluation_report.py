@@ -236,6 +236,15 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
                 f"- Execution time of {doc['methods'][m]} / SDAR: mean {v['mean']} "
                 f"({v['cases']} cases both solved)."
             )
+    a = s.get("asynchronous")
+    if a:
+        t = a["schedule_time_s"]
+        lines.append(
+            f"- SDAR async against the synchronous plans it was scheduled from: makespan "
+            f"{a['makespan_s']} s vs {a['synchronous_makespan_s']} s over {a['plans']} plans "
+            f"({100 * a['reduction']:.1f} % shorter); {a['steps']} synchronous steps ran as "
+            f"{a['blocks']} blocks; scheduling median {t['median']} s, p95 {t['p95']} s per plan."
+        )
     f = s.get("floors")
     if f:
         lines.append(

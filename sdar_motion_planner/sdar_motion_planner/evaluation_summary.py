@@ -59,6 +59,19 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
         if s and b and s["success"] and b["success"] and s["actions"]:
             ratios.setdefault(s["category"], []).append(b["actions"] / s["actions"])
     out["replay"] = summarise_replays(rows)
+    # Asynchronous plans against the synchronous plan each was scheduled from.
+    timed = [r for r in rows if r["method"] == "sdar_async" and r["success"]]
+    if timed:
+        sync = sum(r["synchronous_makespan_s"] for r in timed)
+        out["asynchronous"] = {
+            "plans": len(timed),
+            "makespan_s": round(sum(r["makespan_s"] for r in timed), 2),
+            "synchronous_makespan_s": round(sync, 2),
+            "reduction": round(1.0 - sum(r["makespan_s"] for r in timed) / sync, 4),
+            "blocks": sum(r["blocks"] or 0 for r in timed),
+            "steps": sum(r["steps"] for r in timed),
+            "schedule_time_s": _median_p95([r["schedule_time_s"] for r in timed]),
+        }
     out["floors"] = summarise_floors([r for r in rows if r["method"] == "sdar"])
     out["actions_ratio_baseline_over_sdar"] = {
         k: {"mean": round(statistics.mean(v), 3), "min": round(min(v), 3), "cases": len(v)}

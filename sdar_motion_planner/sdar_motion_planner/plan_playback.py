@@ -177,7 +177,12 @@ class PlanPlayback:
             i: [(-math.inf, p)] for i, p in poses.items()
         }
         for info, step in zip(self.steps, self.plan["steps"], strict=True):
-            targets = {int(m["object"]): Pose2(*map(float, m["to"])) for m in step["moves"]}
+            # Each release lands where its arm's next move of that object goes (an
+            # asynchronous block moves an object more than once).
+            targets: dict[tuple[str, int], list[Pose2]] = {}
+            for m in step["moves"]:
+                key = (m["arm"], int(m["object"]))
+                targets.setdefault(key, []).append(Pose2(*map(float, m["to"])))
             grabbed: dict[str, tuple[int, float, Matrix]] = {}
             events = sorted(step.get("gripper_events", []), key=lambda e: float(e["t"]))
             for ev in events:
@@ -195,9 +200,9 @@ class PlanPlayback:
                 elif action == "open" and arm in grabbed:
                     oid, t0, rel = grabbed.pop(arm)
                     self._holds.append(Hold(oid, arm, t0, t, rel))
-                    self._placements[oid].append(
-                        (t, targets.get(oid, self._placements[oid][-1][1]))
-                    )
+                    queue = targets.get((arm, oid), [])
+                    to = queue.pop(0) if queue else self._placements[oid][-1][1]
+                    self._placements[oid].append((t, to))
             for arm, (oid, t0, rel) in grabbed.items():  # still held at the step's end
                 self._holds.append(Hold(oid, arm, t0, math.inf, rel))
 

@@ -161,9 +161,15 @@ def play_step(
     q = np.asarray(traj["q"], dtype=float)
     qd = np.asarray(traj["qd"], dtype=float)
     events = sorted(step.get("gripper_events", []), key=lambda e: e["t"])
-    moves = {m["arm"]: m for m in step.get("moves", [])}
-    grasping = {arm: int(m["object"]) for arm, m in moves.items()}
-    landing = {int(m["object"]): [tuple(m["from"][:2]), tuple(m["to"][:2])] for m in moves.values()}
+    moves = list(step.get("moves", []))
+    # Each gripper may touch the object of its current move: the first one's until the
+    # arm pre-shapes (or closes) for the next (an asynchronous block has several per arm).
+    grasping: dict[str, int] = {}
+    for m in moves:
+        grasping.setdefault(m["arm"], int(m["object"]))
+    landing: dict[int, list[tuple[float, float]]] = {}
+    for m in moves:
+        landing.setdefault(int(m["object"]), []).extend([tuple(m["from"][:2]), tuple(m["to"][:2])])
     dt = sim.model.opt.timestep
     n = math.ceil((t[-1] + settle) / dt)
     times = dt * np.arange(n)
@@ -179,6 +185,8 @@ def play_step(
         while k < len(events) and events[k]["t"] <= now + 1e-9:
             e = events[k]
             arm, oid = e["arm"], int(e["object"])
+            if arm not in held:
+                grasping[arm] = oid  # a pre-shape or grasp starts the arm's next move
             if e["action"] == "close":
                 sim.set_gripper(arm, float(e["opening"]) - squeeze)
                 held[arm] = oid
@@ -216,8 +224,9 @@ def play_step(
 
 
 def _dwell(events: list[Mapping[str, Any]], k: int, end: float) -> float:
-    """Time from event k to the next event or the trajectory's end [s]."""
-    later = [e["t"] for e in events[k + 1 :] if e["t"] > events[k]["t"]]
+    """Time from event k to its arm's next event or the trajectory's end [s]."""
+    arm = events[k]["arm"]
+    later = [e["t"] for e in events[k + 1 :] if e["t"] > events[k]["t"] and e["arm"] == arm]
     return (later[0] if later else end) - events[k]["t"]
 
 

@@ -1,0 +1,102 @@
+"""Asynchronous plans (sdar-timelines/1): per-arm timelines that hold at their real times."""
+
+import copy
+import json
+
+import numpy as np
+import pytest
+from sdar_motion_planner.async_schedule import make_asynchronous
+from sdar_motion_planner.tamp import plan_instance
+from sdar_motion_planner.validate import PlanViolation, arm_moving, validate_plan
+from sdar_sim_bridge.replay import replay_plan
+from sdar_task_planner.generators import generate
+from sdar_task_planner.grasp_constraints import GraspRoom
+from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT, read_plan, write_plan
+
+
+@pytest.fixture(scope="module")
+def instance(cell):
+    # M6-s0 of the quick suite: a sequential step leaves one arm free for a while.
+    return generate("M", 6, 0, cell.tabletop, room=GraspRoom(cell))
+
+
+@pytest.fixture(scope="module")
+def plans(cell, instance):
+    result = plan_instance(instance, cell, seed=0)
+    assert result.success, result.message
+    sync = json.loads(json.dumps(result.document(instance, cell)))
+    return sync, make_asynchronous(sync, instance, cell)
+
+
+def _moves(doc):
+    return sorted((m["arm"], m["object"], tuple(m["to"])) for s in doc["steps"] for m in s["moves"])
+
+
+def _blocks(doc):
+    return [s for s in doc["steps"] if s["mode"] == ASYNC_MODE]
+
+
+def test_asynchronous_plan_is_valid_shorter_and_really_asynchronous(cell, instance, plans):
+    sync, doc = plans
+    validate_plan(instance, doc, cell)
+    assert doc["timelines"]["format"] == TIMELINES_FORMAT
+    assert doc["metrics"]["synchronous_makespan_s"] == sync["metrics"]["makespan_s"]
+    assert doc["metrics"]["makespan_s"] <= sync["metrics"]["makespan_s"]
+    # Every move of the synchronous plan is carried out, by the same arm, once.
+    assert _moves(doc) == _moves(sync)
+    blocks = _blocks(doc)
+    assert blocks, "no step was merged into an asynchronous block"
+    # Somewhere a gripper acts while the other arm moves: the timelines are not in step.
+    overlapping = 0
+    for b in blocks:
+        t = np.asarray(b["trajectory"]["t"])
+        qd = np.asarray(b["trajectory"]["qd"])
+        for e in b["gripper_events"]:
+            k = int(np.searchsorted(t, e["t"] - 1e-9))
+            other = "right" if e["arm"] == "left" else "left"
+            assert not arm_moving(qd, e["arm"])[k], "a gripper acts while its own arm moves"
+            overlapping += bool(arm_moving(qd, other)[k])
+    assert overlapping > 0
+
+
+def test_asynchronous_plan_file_round_trip_and_mesh_replay(cell, instance, plans, tmp_path):
+    _, doc = plans
+    path = tmp_path / "async.json"
+    write_plan(doc, path, compact=True)
+    back = read_plan(path)
+    assert back["timelines"] == doc["timelines"]
+    validate_plan(instance, back, cell)
+    replay = replay_plan(back, instance, cell)
+    assert replay.holds, replay.to_dict()
+    assert replay.contact_count == 0
+    assert replay.worst_position_error <= 0.005
+
+
+@pytest.mark.parametrize("tamper", ["moving_gripper", "collision", "object_twice"])
+def test_validator_rejects_broken_asynchronous_blocks(cell, instance, plans, tamper):
+    _, doc = plans
+    bad = copy.deepcopy(doc)
+    block = _blocks(bad)[0]
+    traj = block["trajectory"]
+    qd = np.asarray(traj["qd"])
+    t = np.asarray(traj["t"])
+    if tamper == "moving_gripper":
+        # Move a grasp to an instant where its arm is moving.
+        e = next(e for e in block["gripper_events"] if e["action"] == "close")
+        moving = np.flatnonzero(arm_moving(qd, e["arm"]) & (t < e["t"]))
+        e["t"] = float(t[moving[len(moving) // 2]])
+        expected = "acts while its arm moves"
+    elif tamper == "collision":
+        # The left arm's shoulder lift driven towards the table for the whole block.
+        for q in traj["q"]:
+            q[1] = 0.0
+            q[2] = 0.0
+        for key in ("qd", "qdd"):
+            traj[key] = [[0.0] * 6 + row[6:] for row in traj[key]]
+        expected = "collision|not start where|not on object"
+    else:
+        # One move listed twice: the second is never carried out.
+        block["moves"].append(dict(block["moves"][0]))
+        expected = "never carried out"
+    with pytest.raises(PlanViolation, match=expected):
+        validate_plan(instance, bad, cell)
