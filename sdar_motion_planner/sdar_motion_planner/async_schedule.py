@@ -9,7 +9,8 @@ is moved as early as its own previous chunk, the objects and the other arm allow
 - a grasp or release waits until the other arm has let go of that object, or of an
   object whose footprint it touches (and moved on);
 - the two arms' timelines, objects following the grippers, are collision-free at their
-  actual times (:func:`.validate.check_timeline`), and stay so when a gripper is late
+  actual times (:func:`.validate.check_timeline`), with either arm up to
+  :data:`DRIFT_TOLERANCE` behind the other, and when a gripper is later than that
   (:func:`.validate.check_delays`: the coordination the driver shim keeps).
 
 A step's chunks go at their earliest if feasible, else as early before the synchronous
@@ -45,6 +46,7 @@ from .validate import (
     ValidationOptions,
     check_delays,
     check_timeline,
+    shifted,
 )
 
 # Sample period of the asynchronous timelines [s] (the planner's trajectories are
@@ -55,6 +57,11 @@ DT = 0.01
 RELATED_GAP = 0.03
 # Step [s] of the search for a step's start between the synchronous and the earliest.
 SCAN_STEP = 0.25
+# How far [s] either arm may run behind the other on its timeline (its gripper confirmed
+# late, a slower speed scaling): every block is checked with each arm this late (plan
+# header ``drift_tolerance_s``; the driver shim's async_timing_tolerance must not exceed
+# it).
+DRIFT_TOLERANCE = 0.1
 
 
 @dataclass(slots=True)
@@ -250,6 +257,18 @@ class AsyncScheduler:
                 self.scene, self.instance, self.cell, t, q, qd, events, block.state,
                 where="schedule", options=o, after=float(t[w0]),
             )  # fmt: skip
+            for arm in ARMS:
+                ts, qs, late = shifted(t, q, events, arm, DRIFT_TOLERANCE)
+                head = [e for e in late if e["t"] < ts[w0] - 1e-9]
+                state = check_timeline(
+                    self.scene, self.instance, self.cell, ts, qs, head, block.state,
+                    where="schedule", options=o, collisions=False,
+                )  # fmt: skip
+                check_timeline(
+                    self.scene, self.instance, self.cell, ts[w0:], qs[w0:],
+                    [e for e in late if e["t"] >= ts[w0] - 1e-9], state,
+                    where="schedule", options=o,
+                )  # fmt: skip
         except PlanViolation:
             return False
         return True
@@ -296,6 +315,7 @@ class AsyncScheduler:
         doc["timelines"] = {
             "format": TIMELINES_FORMAT,
             "sample_period_s": DT,
+            "drift_tolerance_s": DRIFT_TOLERANCE,
             "synchronous_steps": len(steps),
             "blocks": len(out_steps),
             "schedule_time_s": round(time.perf_counter() - wall, 4),
@@ -349,7 +369,7 @@ class AsyncScheduler:
 
     def _block_step(self, block: _Block, index: int) -> dict[str, Any]:
         if len(block.steps) == 1:
-            return {**block.steps[0], "index": index}
+            return {**block.steps[0], "index": index, "steps": [int(block.steps[0]["index"])]}
         t, q, qd, qdd, events = block.arrays()
         # The n-th grasp of an object by an arm carries out that arm's n-th move of it.
         closes: dict[tuple[str, int], list[float]] = {}

@@ -192,3 +192,98 @@ def arrangement_after(current: Mapping[int, Pose2], result: StepResult) -> dict[
     for option in result.options.values():
         out[option.object_id] = option.to_pose
     return out
+
+
+_MODE_NAMES = {
+    DualArmMotion.SYNCHRONOUS: "synchronous",
+    DualArmMotion.UNTANGLED: "untangled",
+    DualArmMotion.SEQUENTIAL: "sequential",
+    DualArmMotion.ASYNCHRONOUS: "asynchronous",
+}
+
+
+def _seconds(d: Duration) -> float:
+    return d.sec + 1e-9 * d.nanosec
+
+
+def motion_to_step(msg: DualArmMotion, index: int, names: list[str]) -> dict:
+    """A planned DualArmMotion → a ``sdar-plan/1`` step (trajectory, events, moves).
+
+    Raises:
+        ValueError: joint names other than ``names``, or an empty trajectory.
+    """
+    jt = msg.trajectory
+    if list(jt.joint_names) != list(names):
+        raise ValueError(f"step {index}: joint names {list(jt.joint_names)}, expected {names}")
+    if not jt.points:
+        raise ValueError(f"step {index}: the trajectory has no points")
+    n = len(names)
+
+    def column(values, k) -> list[float]:
+        values = list(values)
+        if len(values) not in (0, n):
+            raise ValueError(f"step {index}: point {k} has {len(values)} values, expected {n}")
+        return [float(v) for v in values] or [0.0] * n
+
+    moves = []
+    for arm in ("left", "right"):
+        m = getattr(msg, arm)
+        if m.object_id >= 0:
+            moves.append(
+                {
+                    "arm": arm,
+                    "object": int(m.object_id),
+                    "from": [m.from_pose.x, m.from_pose.y, m.from_pose.theta],
+                    "to": [m.to_pose.x, m.to_pose.y, m.to_pose.theta],
+                    "buffer": bool(m.to_buffer),
+                }
+            )
+    return {
+        "index": index,
+        "mode": _MODE_NAMES.get(msg.mode, "synchronous"),
+        "moves": moves,
+        "trajectory": {
+            "t": [_seconds(p.time_from_start) for p in jt.points],
+            "q": [column(p.positions, k) for k, p in enumerate(jt.points)],
+            "qd": [column(p.velocities, k) for k, p in enumerate(jt.points)],
+            "qdd": [column(p.accelerations, k) for k, p in enumerate(jt.points)],
+        },
+        "gripper_events": [
+            {
+                "t": _seconds(e.time_from_start),
+                "arm": e.arm,
+                "action": "close" if e.action == GripperEventMsg.CLOSE else "open",
+                "object": int(e.object_id),
+                "opening": float(e.opening),
+            }
+            for e in msg.gripper_events
+        ],
+    }
+
+
+def block_to_motion(step: Mapping, names: list[str]) -> DualArmMotion:
+    """An asynchronous block (a ``sdar-plan/1`` step of mode asynchronous) → DualArmMotion."""
+    traj = step["trajectory"]
+    msg = DualArmMotion(mode=DualArmMotion.ASYNCHRONOUS)
+    msg.trajectory = trajectory_to_msg(
+        TimedTrajectory(
+            np.asarray(traj["t"], dtype=float),
+            np.asarray(traj["q"], dtype=float),
+            np.asarray(traj["qd"], dtype=float),
+            np.asarray(traj["qdd"], dtype=float),
+        ),
+        names,
+    )
+    for e in step["gripper_events"]:
+        msg.gripper_events.append(
+            GripperEventMsg(
+                time_from_start=_duration(float(e["t"])),
+                arm=e["arm"],
+                action=GripperEventMsg.CLOSE if e["action"] == "close" else GripperEventMsg.OPEN,
+                object_id=int(e["object"]),
+                opening=float(e["opening"]),
+            )
+        )
+    msg.left = ArmMotionMsg(object_id=-1)
+    msg.right = ArmMotionMsg(object_id=-1)
+    return msg

@@ -14,24 +14,29 @@ from sdar_description.cell import load_cell
 from sdar_description.config_paths import default_cell_file
 from sdar_task_planner.conversions import (
     arm_states_from_msgs,
+    arrangement_from_msg,
     arrangement_to_msg,
     problem_from_msgs,
 )
 from sdar_task_planner.feasibility import InfeasibleError, check_arrangement, check_objects
 from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.node_parameters import ConfigurationError, Spec
+from sdar_task_planner.plan_format import ASYNC_MODE
 from sdar_task_planner.sdar_t import TaskPlannerOptions, order_from_moves
 
-from sdar_interfaces.srv import PlanMotion
+from sdar_interfaces.msg import IdGroup
+from sdar_interfaces.srv import PlanMotion, ScheduleAsync
 from sdar_task_planner import node_parameters
 
 from .conversions import (
     arm_state_after,
     arrangement_after,
+    block_to_motion,
     check_joint_limits,
     finger_openings,
     joint_positions,
     motion_to_msg,
+    motion_to_step,
     task_plan_from_msg,
 )
 from .path_planning import PathOptions
@@ -115,7 +120,15 @@ class MotionPlannerNode(Node):
             self._plan_motion,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self.get_logger().info(f"SDAR-M ready on /sdar/plan_motion (cell {cell_file})")
+        self.create_service(
+            ScheduleAsync,
+            "/sdar/schedule_async",
+            self._schedule_async,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.get_logger().info(
+            f"SDAR-M ready on /sdar/plan_motion and /sdar/schedule_async (cell {cell_file})"
+        )
 
     @staticmethod
     def _options(v: Mapping[str, Any]) -> MotionOptions:
@@ -223,6 +236,73 @@ class MotionPlannerNode(Node):
         self.get_logger().info(
             f"planned {result.sub_task.object_ids} ({response.message}) in "
             f"{result.plan_time_s:.3f} s, motion {result.trajectory.duration:.2f} s"
+        )
+        return response
+
+    def _schedule_async(
+        self, request: ScheduleAsync.Request, response: ScheduleAsync.Response
+    ) -> ScheduleAsync.Response:
+        """SDAR async: a plan's synchronous steps as blocks of per-arm timelines."""
+        from sdar_task_planner.arrangement import Instance
+
+        from .async_schedule import make_asynchronous
+
+        names = self.cell.joint_names()
+        try:
+            if not request.steps:
+                raise ValueError("no steps")
+            objects, current = arrangement_from_msg(request.start, name="start")
+            check_objects(objects.values(), self.cell.tabletop)
+            check_arrangement(objects, current, self.cell.tabletop, name="start")
+            steps = [motion_to_step(m, k, names) for k, m in enumerate(request.steps)]
+            for k, step in enumerate(steps):
+                for m in step["moves"]:
+                    if m["object"] not in objects:
+                        raise ValueError(f"step {k} moves unknown object {m['object']}")
+                if (
+                    k
+                    and max(
+                        abs(a - b)
+                        for a, b in zip(
+                            step["trajectory"]["q"][0],
+                            steps[k - 1]["trajectory"]["q"][-1],
+                            strict=True,
+                        )
+                    )
+                    > 1e-4
+                ):
+                    raise ValueError(f"step {k} does not start where step {k - 1} ends")
+        except (ValueError, InfeasibleError) as err:
+            response.status, response.message = ScheduleAsync.Response.INVALID_REQUEST, str(err)
+            self.get_logger().warning(f"schedule_async refused: {err}")
+            return response
+        makespan = sum(s["trajectory"]["t"][-1] for s in steps)
+        plan = {"success": True, "steps": steps, "metrics": {"makespan_s": makespan}}
+        try:
+            with self._lock:
+                doc = make_asynchronous(
+                    plan, Instance("request", objects, current, current), self.cell
+                )
+        except Exception as err:  # the node keeps serving whatever a request holds
+            self.get_logger().error(f"schedule_async failed: {err!r}")
+            response.status, response.message = ScheduleAsync.Response.FAILED, repr(err)
+            return response
+        for block in doc["steps"]:
+            ids = [int(i) for i in block["steps"]]
+            asynchronous = block["mode"] == ASYNC_MODE
+            response.blocks.append(
+                block_to_motion(block, names) if asynchronous else request.steps[ids[0]]
+            )
+            response.block_steps.append(IdGroup(ids=ids))
+        response.status = ScheduleAsync.Response.SUCCESS
+        tl = doc["timelines"]
+        response.message = f"{tl['synchronous_steps']} steps as {tl['blocks']} blocks"
+        response.makespan_s = float(doc["metrics"]["makespan_s"])
+        response.synchronous_makespan_s = float(makespan)
+        response.schedule_time_s = float(tl["schedule_time_s"])
+        self.get_logger().info(
+            f"scheduled {response.message}: makespan {response.makespan_s:.1f} s "
+            f"(synchronous {makespan:.1f} s) in {response.schedule_time_s:.2f} s"
         )
         return response
 

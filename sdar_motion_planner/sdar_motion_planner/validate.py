@@ -140,6 +140,13 @@ def validate_plan(
             )
         if step.get("mode") == ASYNC_MODE:
             check_delays(scene, instance, cell, t, q, qd, events, start, where=where, options=o)
+            drift = float(plan.get("timelines", {}).get("drift_tolerance_s", 0.0))
+            for arm in ARMS if drift > 0 else ():
+                ts, qs, shifted_events = shifted(t, q, events, arm, drift)
+                check_timeline(
+                    scene, instance, cell, ts, qs, shifted_events, start,
+                    where=f"{where}, the {arm} arm {drift} s late", options=o,
+                )  # fmt: skip
         current, openings = state.on_table, state.openings
         try:
             check_arrangement(objects, current, cell.tabletop, name=f"after {where}")
@@ -341,6 +348,24 @@ def blocking_events(events: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
             out.append(e)
         holding[e["arm"]] = e["action"] == "close"
     return out
+
+
+def shifted(
+    t: np.ndarray, q: np.ndarray, events: list[Mapping[str, Any]], arm: str, delay: float
+) -> tuple[np.ndarray, np.ndarray, list[Mapping[str, Any]]]:
+    """The timeline with ``arm`` ``delay`` [s] behind the other (it holds its start meanwhile).
+
+    The timeline gets ``delay`` longer (the other arm holds its end). What the driver
+    shim's relative-timing tolerance allows while both arms move.
+    """
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else delay
+    n = max(1, round(delay / dt))
+    k = 6 * ARMS.index(arm)
+    out = np.concatenate([q, np.repeat(q[-1:], n, axis=0)])
+    out[:, k : k + 6] = np.concatenate([np.repeat(q[:1, k : k + 6], n, axis=0), q[:, k : k + 6]])
+    ts = np.concatenate([t, t[-1] + dt * np.arange(1, n + 1)])
+    late = [{**e, "t": e["t"] + n * dt} if e["arm"] == arm else e for e in events]
+    return ts, out, sorted(late, key=lambda e: e["t"])
 
 
 def check_delays(

@@ -141,6 +141,33 @@ SPECS: tuple[Spec, ...] = (
     ),
     Spec("stop_time", 0.3, "Deceleration time of a stop [s].", positive=True, high=10.0),
     Spec(
+        "async_timing_tolerance",
+        0.1,
+        "Asynchronous motions: how far [s, plan time] the two arms' timelines may drift "
+        "apart while both move before both are stopped; at most the plans' "
+        "drift_tolerance_s (0.1 s), which sdar validate checks them with.",
+        positive=True,
+        high=10.0,
+    ),
+    Spec(
+        "async_start_lead",
+        0.05,
+        "Asynchronous motions: least lead [s, wall] of an arm's motion start stamp over the "
+        "latest /joint_states (a motion is otherwise stamped for when the other arm's "
+        "clock reaches its start).",
+        positive=True,
+        high=10.0,
+    ),
+    Spec(
+        "async_settle_window",
+        0.1,
+        "Asynchronous motions: a finger is settled when it moved less than "
+        "gripper_settle_motion over this window [s] (shorter than gripper_settle_window: "
+        "the other arm is moving meanwhile).",
+        positive=True,
+        high=60.0,
+    ),
+    Spec(
         "joint_state_timeout",
         5.0,
         "How long a goal waits for /joint_states (and the "
@@ -183,6 +210,9 @@ class ShimParams:
     gripper_settle_motion: float
     gripper_timeout: float
     stop_time: float
+    async_timing_tolerance: float
+    async_start_lead: float
+    async_settle_window: float
     joint_state_timeout: float
 
     @staticmethod

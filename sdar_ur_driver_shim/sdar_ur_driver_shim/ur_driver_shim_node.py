@@ -32,9 +32,10 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sdar_interfaces.action import ExecuteDualArmMotion
-from sdar_interfaces.msg import GripperEvent
+from sdar_interfaces.msg import DualArmMotion, GripperEvent
 from sdar_task_planner import node_parameters
 
+from .async_runner import AsyncRun, plan_stages
 from .execution import (
     ClockRate,
     FingerWatch,
@@ -329,6 +330,8 @@ class UrDriverShimNode(Node):
                     f"gripper event {k} ({e.arm}): opening {e.opening} m is outside "
                     f"0..{p.gripper_max_opening} m"
                 )
+        if goal.motion.mode == DualArmMotion.ASYNCHRONOUS:
+            return traj, events, plan_stages(traj, events, self.joints)
         plan = segments(traj, [_seconds(e.time_from_start) for e in events])
         return traj, events, plan
 
@@ -371,6 +374,15 @@ class UrDriverShimNode(Node):
                 f"{self.all_joints[j]} is {offset[j]:.3f} rad from the "
                 f"trajectory's first point (tolerance {p.start_tolerance})",
             )
+        if isinstance(plan, dict):  # asynchronous: each arm's stages on its own driver
+            tolerances = (path_tol, goal_tol, goal_time_tol)
+            failure = self._program_stopped(during=False)
+            if failure is None:
+                failure = await AsyncRun(self, goal_handle, traj, events, plan, tolerances).run()
+            if failure is not None:
+                code, message = failure
+                return self._finish(goal_handle, code, message, canceled=code == Result.CANCELED)
+            plan = []
         for index, segment in enumerate(plan):
             failure = self._program_stopped(during=False)
             if failure is None:
@@ -394,6 +406,19 @@ class UrDriverShimNode(Node):
             )
         )
         return self._finish(goal_handle, Result.SUCCESSFUL, "")
+
+    def _feedback(self, goal_handle, time_from_start: float, traj) -> None:
+        """Progress of an asynchronous goal: the plan time both arms have reached."""
+        k = int(np.clip(np.searchsorted(traj.t, time_from_start), 0, len(traj.t) - 1))
+        goal_handle.publish_feedback(
+            ExecuteDualArmMotion.Feedback(
+                progress=min(1.0, time_from_start / max(traj.duration, 1e-9)),
+                time_from_start=time_from_start,
+                max_tracking_error=float(np.abs(traj.q[k] - self._q()).max()),
+                left_speed_scaling=self.scaling["left"],
+                right_speed_scaling=self.scaling["right"],
+            )
+        )
 
     def _program_stopped(self, *, during: bool) -> tuple[int, str] | None:
         """PROGRAM_NOT_RUNNING when a driver's robot program is not running.
@@ -458,57 +483,74 @@ class UrDriverShimNode(Node):
         passed), an open must be at the commanded travel and a close must have stopped
         short of it (on the object).
         """
-        p = self.params
         if not events:
             return None
-        commanded = {}
-        for e in events:
-            opening = e.opening - (p.close_squeeze if e.action == GripperEvent.CLOSE else 0)
-            commanded[e.arm] = finger_travel(opening, p.gripper_max_opening, p.gripper_joint_range)
-            self.grippers[e.arm].publish(Float64MultiArray(data=[commanded[e.arm]]))
+        commanded = {e.arm: self._command_gripper(e) for e in events}
         t0 = self.state_stamp
-        watches = {
-            arm: FingerWatch(
-                travel,
-                self.state[self.finger_joint[arm]][0],
-                window=p.gripper_settle_window,
-                motion=p.gripper_settle_motion,
-            )
-            for arm, travel in commanded.items()
-            if self.finger_joint[arm] in self.state  # a driver without one: nothing to watch
-        }
+        watches = self._finger_watches(commanded)
         while True:
-            await self._sleep_wall(p.monitor_period)  # a stalled /clock must not stall it
+            await self._sleep_wall(self.params.monitor_period)  # a stalled /clock must not stall it
             failure = (
                 self._canceled(goal_handle) or self._silent() or self._program_stopped(during=True)
             )
             if failure is not None:
                 return failure
-            now = self.state_stamp - t0
-            settled = [
-                w.update(now, self.state[self.finger_joint[a]][0]) for a, w in watches.items()
-            ]
-            if now >= p.gripper_timeout or (now >= p.gripper_confirm_time and all(settled)):
+            if self._grippers_settled(watches, self.state_stamp - t0):
                 break
         for e in events:
-            measured = self.state.get(self.finger_joint[e.arm], (None, 0.0))[0]
-            travel = commanded[e.arm]
-            if measured is None:
-                continue
-            if e.action == GripperEvent.CLOSE and measured >= travel - 1e-3:
+            if (failure := self._gripper_failure(e, commanded[e.arm])) is not None:
                 self._stop()
-                return (
-                    Result.GRIPPER_FAILED,
-                    f"{e.arm} gripper closed on nothing (object {e.object_id} not "
-                    "between the fingers)",
-                )
-            if e.action == GripperEvent.OPEN and abs(measured - travel) > 0.003:
-                self._stop()
-                return (
-                    Result.GRIPPER_FAILED,
-                    f"{e.arm} gripper did not open: finger at {measured:.4f} m, "
-                    f"commanded {travel:.4f} m",
-                )
+                return failure
+        return None
+
+    def _command_gripper(self, e) -> float:
+        """Publish a gripper event's command; returns the commanded finger travel [m]."""
+        p = self.params
+        opening = e.opening - (p.close_squeeze if e.action == GripperEvent.CLOSE else 0)
+        travel = finger_travel(opening, p.gripper_max_opening, p.gripper_joint_range)
+        self.grippers[e.arm].publish(Float64MultiArray(data=[travel]))
+        return travel
+
+    def _finger_watches(
+        self, commanded: dict[str, float], *, window: float | None = None
+    ) -> dict[str, FingerWatch]:
+        """A settle watch per commanded arm that has a finger joint on /joint_states."""
+        p = self.params
+        return {
+            arm: FingerWatch(
+                travel,
+                self.state[self.finger_joint[arm]][0],
+                window=p.gripper_settle_window if window is None else window,
+                motion=p.gripper_settle_motion,
+            )
+            for arm, travel in commanded.items()
+            if self.finger_joint[arm] in self.state  # a driver without one: nothing to watch
+        }
+
+    def _grippers_settled(self, watches: dict[str, FingerWatch], elapsed: float) -> bool:
+        """Whether the watched fingers are done, ``elapsed`` [s] after their command."""
+        p = self.params
+        settled = [
+            w.update(elapsed, self.state[self.finger_joint[a]][0]) for a, w in watches.items()
+        ]
+        return elapsed >= p.gripper_timeout or (elapsed >= p.gripper_confirm_time and all(settled))
+
+    def _gripper_failure(self, e, travel: float) -> tuple[int, str] | None:
+        """GRIPPER_FAILED when a close found nothing or an open did not open (not stopped)."""
+        measured = self.state.get(self.finger_joint[e.arm], (None, 0.0))[0]
+        if measured is None:
+            return None
+        if e.action == GripperEvent.CLOSE and measured >= travel - 1e-3:
+            return (
+                Result.GRIPPER_FAILED,
+                f"{e.arm} gripper closed on nothing (object {e.object_id} not between the fingers)",
+            )
+        if e.action == GripperEvent.OPEN and abs(measured - travel) > 0.003:
+            return (
+                Result.GRIPPER_FAILED,
+                f"{e.arm} gripper did not open: finger at {measured:.4f} m, commanded "
+                f"{travel:.4f} m",
+            )
         return None
 
     async def _follow(
