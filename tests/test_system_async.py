@@ -61,11 +61,11 @@ def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node,
         Arrangement, "/sdar/objects", lambda m: objects.__setitem__("latest", m), 10
     )
     assert spin_while(client_node, lambda: "latest" not in objects, NODE_START_TIMEOUT)
-    from sdar_motion_planner.conversions import block_to_motion
+    from sdar_task_planner.rearrange_records import motion_from_step
 
     for block in doc["steps"]:
         assert block["mode"] == "asynchronous", "M6-s0 is expected to run as one block"
-        motion = block_to_motion(block, cell.joint_names())
+        motion = motion_from_step(block, cell.joint_names())
         feedback: list = []
         res = run_action(
             client_node,
@@ -88,11 +88,11 @@ def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node,
 
 
 def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_node, m6):
-    from sdar_motion_planner.conversions import block_to_motion
+    from sdar_task_planner.rearrange_records import motion_from_step
 
     cell, _, path, doc = m6
     block = doc["steps"][0]
-    motion = block_to_motion(block, cell.joint_names())
+    motion = motion_from_step(block, cell.joint_names())
     assert motion.mode == DualArmMotion.ASYNCHRONOUS
     # Move the first grasp to an instant where its own arm moves.
     t = np.asarray(block["trajectory"]["t"])
@@ -116,3 +116,61 @@ def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_n
     )
     assert res.error_code == ExecuteDualArmMotion.Result.INVALID_GOAL
     assert "moves" in res.error_string and e["arm"] in res.error_string
+
+
+def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):
+    """Rearrange EXECUTE with ``asynchronous``: blocks of per-arm timelines, objects at goals."""
+    import json
+
+    from test_system_end_to_end import _assert_at_goal, _goal, _observer, _start_cell
+
+    from sdar_interfaces.action import Rearrange
+
+    _, inst, path, _ = m6
+    _start_cell(launch, path)
+    _observer(client_node)
+    phases: list = []
+    res = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        _goal(inst, tmp_path, asynchronous=True),
+        timeout=900.0,
+        feedback=lambda f: phases.append((f.feedback.phase, f.feedback.message)),
+    )
+    assert res.status == Rearrange.Result.SUCCEEDED, res.message
+    _assert_at_goal(inst, res.final_arrangement)
+    doc = json.loads((tmp_path / "executed.json").read_text())
+    assert doc["timelines"]["format"] == "sdar-timelines/1"
+    blocks = [s for s in doc["steps"] if s["mode"] == "asynchronous"]
+    assert blocks, [s["mode"] for s in doc["steps"]]
+    assert all("execution" in s for s in doc["steps"])
+    assert doc["metrics"]["makespan_s"] <= doc["metrics"]["synchronous_makespan_s"]
+    assert any("asynchronous block" in m for _, m in phases)
+
+
+def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, m6, tmp_path):
+    """PLAN_ONLY with ``asynchronous``: the plan file holds blocks that sdar validate accepts."""
+    from sdar_motion_planner.validate import validate_plan
+    from sdar_task_planner.conversions import arrangement_to_msg
+    from sdar_task_planner.plan_format import read_plan
+
+    from sdar_interfaces.action import Rearrange
+
+    cell, inst, _, _ = m6
+    launch("sdar_motion_planner", "motion_planner_node")
+    launch("sdar_task_planner", "task_planner_node", service_timeout=120.0)
+    goal = Rearrange.Goal(
+        goal=arrangement_to_msg(inst.objects, inst.goal),
+        start=arrangement_to_msg(inst.objects, inst.start),
+        mode=Rearrange.Goal.PLAN_ONLY,
+        allow_fallbacks=True,
+        plan_file=str(tmp_path / "async.json"),
+        asynchronous=True,
+    )
+    res = run_action(client_node, Rearrange, "/sdar/rearrange", goal, timeout=600.0)
+    assert res.status == Rearrange.Result.SUCCEEDED, res.message
+    doc = read_plan(tmp_path / "async.json")
+    assert any(s["mode"] == "asynchronous" for s in doc["steps"])
+    assert res.metrics.makespan_s == pytest.approx(doc["metrics"]["makespan_s"], abs=1e-3)
+    validate_plan(inst, doc, cell)

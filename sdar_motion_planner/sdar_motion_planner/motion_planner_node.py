@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 from collections.abc import Mapping
 from dataclasses import replace
@@ -22,6 +23,7 @@ from sdar_task_planner.feasibility import InfeasibleError, check_arrangement, ch
 from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.node_parameters import ConfigurationError, Spec
 from sdar_task_planner.plan_format import ASYNC_MODE
+from sdar_task_planner.rearrange_records import motion_from_step, step_from_motion
 from sdar_task_planner.sdar_t import TaskPlannerOptions, order_from_moves
 
 from sdar_interfaces.msg import IdGroup
@@ -31,12 +33,10 @@ from sdar_task_planner import node_parameters
 from .conversions import (
     arm_state_after,
     arrangement_after,
-    block_to_motion,
     check_joint_limits,
     finger_openings,
     joint_positions,
     motion_to_msg,
-    motion_to_step,
     task_plan_from_msg,
 )
 from .path_planning import PathOptions
@@ -254,7 +254,13 @@ class MotionPlannerNode(Node):
             objects, current = arrangement_from_msg(request.start, name="start")
             check_objects(objects.values(), self.cell.tabletop)
             check_arrangement(objects, current, self.cell.tabletop, name="start")
-            steps = [motion_to_step(m, k, names) for k, m in enumerate(request.steps)]
+            steps = []
+            for k, m in enumerate(request.steps):
+                if list(m.trajectory.joint_names) != names:
+                    raise ValueError(f"step {k}: joint names must be {names}")
+                if not m.trajectory.points:
+                    raise ValueError(f"step {k}: the trajectory has no points")
+                steps.append(json.loads(json.dumps(step_from_motion(k, m, 0.0).to_dict())))
             for k, step in enumerate(steps):
                 for m in step["moves"]:
                     if m["object"] not in objects:
@@ -281,7 +287,7 @@ class MotionPlannerNode(Node):
         try:
             with self._lock:
                 doc = make_asynchronous(
-                    plan, Instance("request", objects, current, current), self.cell
+                    plan, Instance("request", "", objects, current, current), self.cell
                 )
         except Exception as err:  # the node keeps serving whatever a request holds
             self.get_logger().error(f"schedule_async failed: {err!r}")
@@ -291,9 +297,11 @@ class MotionPlannerNode(Node):
             ids = [int(i) for i in block["steps"]]
             asynchronous = block["mode"] == ASYNC_MODE
             response.blocks.append(
-                block_to_motion(block, names) if asynchronous else request.steps[ids[0]]
+                motion_from_step(block, names) if asynchronous else request.steps[ids[0]]
             )
             response.block_steps.append(IdGroup(ids=ids))
+        response.blocks_json = json.dumps(doc["steps"])
+        response.timelines_json = json.dumps(doc["timelines"])
         response.status = ScheduleAsync.Response.SUCCESS
         tl = doc["timelines"]
         response.message = f"{tl['synchronous_steps']} steps as {tl['blocks']} blocks"

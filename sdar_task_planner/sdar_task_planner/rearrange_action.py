@@ -27,9 +27,10 @@ from sensor_msgs.msg import JointState
 
 from sdar_interfaces.action import ExecuteDualArmMotion, Rearrange
 from sdar_interfaces.msg import ArmState, Arrangement
-from sdar_interfaces.srv import PlanMotion
+from sdar_interfaces.srv import PlanMotion, ScheduleAsync
 
 from .accounting import ADDED_SINGLE_ARM, candidate_key
+from .arm_activity import arm_idle_fractions
 from .arrangement import Shape
 from .atomic_io import check_writable
 from .conversions import (
@@ -42,6 +43,7 @@ from .conversions import (
 from .feasibility import InfeasibleError, check_arrangement, check_objects
 from .observation import reconcile
 from .plan_format import plan_document, write_plan
+from .rearrange_async import run_blocks
 from .rearrange_records import step_from_motion
 from .sdar_t import TaskPlannerOptions
 from .session import (
@@ -117,6 +119,9 @@ class RearrangeAction:
         self._active_goal: str | None = None
         group = ReentrantCallbackGroup()
         self.client = node.create_client(PlanMotion, "/sdar/plan_motion", callback_group=group)
+        self.schedule_client = node.create_client(
+            ScheduleAsync, "/sdar/schedule_async", callback_group=group
+        )
         self.latest_objects: Arrangement | None = None
         node.create_subscription(
             Arrangement, "/sdar/objects", self._on_objects, OBJECTS_QOS, callback_group=group
@@ -385,17 +390,28 @@ class RearrangeAction:
         options = self.options
         motion = _PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks)
         world: World
-        if executing:
+        asynchronous = bool(goal.asynchronous)
+        q_start = list(self.home)
+        if executing and not asynchronous:
             world = _ExecutedWorld(self, goal_handle, objects, target, motion)
-        else:
+        else:  # asynchronous: every step planned first, then scheduled (and run) in blocks
             world = PlanOnlyWorld(cancel=lambda: goal_handle.is_cancel_requested)
+            if executing:
+                measured = await self._measured_q()
+                if measured is None:
+                    return self._result(
+                        goal_handle,
+                        Rearrange.Result.OBSERVATION_FAILED,
+                        f"no /joint_states for {self.joint_names}",
+                    )
+                q_start = measured
         session = RearrangeSession(
             objects,
             current,
             target,
             options,
             motion,
-            q_start=list(self.home),
+            q_start=q_start,
             world=world,
             max_steps=goal.max_steps or self.max_steps,
         )
@@ -403,21 +419,26 @@ class RearrangeAction:
         status = _STATUS_CODES.get(run.status, Rearrange.Result.PLANNING_FAILED)
         message, metrics, steps, bounds = run.message, run.metrics, run.steps, run.bounds
         final_seen = getattr(world, "last_observed", None) or run.final
+        timelines = None
+        if asynchronous and run.success:
+            status, message, metrics, steps, final_seen, timelines = await self._asynchronous(
+                goal_handle, objects, current, target, run, executing, motion, goal.max_steps
+            )
         success = status == Rearrange.Result.SUCCEEDED
         try:
-            write_plan(
-                plan_document(
-                    instance_name=path.stem,
-                    success=success,
-                    status=_STATUS_NAMES[status],
-                    message=message,
-                    cell=cell_summary(self.cell),
-                    joint_names=self.joint_names,
-                    metrics=metrics,
-                    steps=steps,
-                ),
-                path,
+            document = plan_document(
+                instance_name=path.stem,
+                success=success,
+                status=_STATUS_NAMES[status],
+                message=message,
+                cell=cell_summary(self.cell),
+                joint_names=self.joint_names,
+                metrics=metrics,
+                steps=steps,
             )
+            if timelines is not None:
+                document["timelines"] = timelines
+            write_plan(document, path)
         except OSError as err:
             outcome = f"{_STATUS_NAMES[status]}{': ' + message if message else ''}"
             status = Rearrange.Result.FILE_ERROR
@@ -451,6 +472,57 @@ class RearrangeAction:
             plan_file=str(path),
             final_arrangement=arrangement_to_msg(objects, final_seen),
         )
+
+    async def _asynchronous(
+        self, goal_handle, objects, current, target, run, executing, motion, max_steps
+    ):
+        """SDAR async on a planned session (:mod:`.rearrange_async`).
+
+        Returns (status, message, metrics, steps, final arrangement, timelines header).
+        """
+
+        def feedback(index: int, phase: int, message: str) -> None:
+            goal_handle.publish_feedback(
+                Rearrange.Feedback(step_index=index, phase=phase, message=message)
+            )
+
+        out = await run_blocks(
+            self, goal_handle, objects, current, target, run.steps, execute=executing,
+            feedback=feedback,
+        )  # fmt: skip
+        steps = list(out.steps)
+        metrics = {
+            **run.metrics,
+            "makespan_s": round(out.makespan_s, 4),
+            "synchronous_makespan_s": round(out.synchronous_makespan_s, 4),
+            "arm_idle_fraction": arm_idle_fractions([s.to_dict() for s in steps]),
+            "execution_time_s": round(out.execution_time_s, 3),
+        }
+        status, message, final = out.status, out.message, out.current
+        if out.deviated and status == Rearrange.Result.SUCCEEDED:
+            # The rest step by step from the observed table, as without ``asynchronous``.
+            self.node.get_logger().warning(f"{out.deviated}: the rest step by step")
+            measured = await self._measured_q()
+            world = _ExecutedWorld(self, goal_handle, objects, target, motion)
+            rest = await RearrangeSession(
+                objects,
+                out.current,
+                target,
+                self.options,
+                motion,
+                q_start=measured or list(self.home),
+                world=world,
+                max_steps=max_steps or self.max_steps,
+            ).run()
+            for step in rest.steps:
+                step.index = len(steps)
+                steps.append(step)
+            status = _STATUS_CODES.get(rest.status, Rearrange.Result.PLANNING_FAILED)
+            message = f"{out.deviated}: the rest step by step; {rest.message}".rstrip("; ")
+            final = world.last_observed or rest.final
+            metrics["makespan_s"] = round(metrics["makespan_s"] + rest.metrics["makespan_s"], 4)
+            metrics["execution_time_s"] += rest.metrics["execution_time_s"]
+        return status, message, metrics, steps, final, out.timelines
 
 
 class _PlanMotionService:
