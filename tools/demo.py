@@ -18,7 +18,9 @@ Environment: SDAR_DEMO_RTF (real-time factor of the simulation, default 2),
 SDAR_DEMO_CATEGORY (instance category, default M), SDAR_DEMO_OBJECTS (number of objects,
 default 12), SDAR_DEMO_SEED (instance seed, default 1), SDAR_DEMO_OUT (output directory,
 default out/demo; emptied first), SDAR_DEMO_FRAMES (0: no frames and no GIF, default 1),
-ROS_DOMAIN_ID (default 42).
+SDAR_DEMO_ASYNC (1: the Rearrange goal is ``asynchronous`` — the plan runs as blocks of
+per-arm timelines, each arm on its own driver; 0: step by step; default 1), ROS_DOMAIN_ID
+(default 42).
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ FRAME_CAMERA = "oblique"
 FRAME_SIZE = (640, 480)  # [px] width, height
 FRAME_PERIOD = 0.5  # [s] of simulated time between frames
 PHASES = {0: "observing", 1: "task planning", 2: "motion planning", 3: "executing"}
+# SDAR async (per-arm timelines, each arm on its own driver); SDAR_DEMO_ASYNC=0: step by step.
+ASYNCHRONOUS = os.environ.get("SDAR_DEMO_ASYNC", "1") != "0"
 
 
 def _draw(instance, limits, poses, graph_edges, title, path) -> None:
@@ -381,6 +385,7 @@ def _rearrange(instance, plan_file: Path) -> RunOutcome:
             mode=Rearrange.Goal.EXECUTE,
             plan_file=str(plan_file),
             allow_fallbacks=True,
+            asynchronous=ASYNCHRONOUS,
         )
         last = [None]
 
@@ -547,6 +552,9 @@ def _report(options, cell, instance, plan_file: Path, outcome: RunOutcome, recor
         "single_arm_optimum": m.single_arm_actions,
         "modes": doc.get("metrics", {}).get("modes"),
         "makespan_s": round(m.makespan_s, 2),
+        "asynchronous": ASYNCHRONOUS,
+        "synchronous_makespan_s": doc.get("metrics", {}).get("synchronous_makespan_s"),
+        "blocks": [s.get("steps", [s["index"]]) for s in doc["steps"]] if ASYNCHRONOUS else None,
         "planning_time_s": round(m.plan_time_s, 3),
         "step_plan_times_s": doc.get("metrics", {}).get("step_plan_times_s"),
         "execution_time_s": round(m.execution_time_s, 2),
@@ -568,7 +576,14 @@ def _report(options, cell, instance, plan_file: Path, outcome: RunOutcome, recor
     print(
         f"[demo] {m.steps} steps (lower bound {m.step_lower_bound}), {m.actions} actions "
         f"(single-arm optimum {m.single_arm_actions}), modes {summary['modes']}, makespan "
-        f"{m.makespan_s:.1f} s, planning {m.plan_time_s:.2f} s, execution "
+        f"{m.makespan_s:.1f} s"
+        + (
+            f" asynchronous in {len(summary['blocks'])} blocks {summary['blocks']} "
+            f"(synchronous {summary['synchronous_makespan_s']:.1f} s)"
+            if ASYNCHRONOUS and summary["synchronous_makespan_s"] is not None
+            else ""
+        )
+        + f", planning {m.plan_time_s:.2f} s, execution "
         f"{m.execution_time_s:.1f} s wall at {rtf}x real time"
     )
     print(
