@@ -63,8 +63,7 @@ def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node,
     assert spin_while(client_node, lambda: "latest" not in objects, NODE_START_TIMEOUT)
     from sdar_task_planner.rearrange_records import motion_from_step
 
-    for block in doc["steps"]:
-        assert block["mode"] == "asynchronous", "M6-s0 is expected to run as one block"
+    for block in doc["steps"]:  # synchronous blocks too: the shim runs both kinds
         motion = motion_from_step(block, cell.joint_names())
         feedback: list = []
         res = run_action(
@@ -91,7 +90,8 @@ def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_n
     from sdar_task_planner.rearrange_records import motion_from_step
 
     cell, _, path, doc = m6
-    block = doc["steps"][0]
+    # The goal is refused before anything moves: any asynchronous block will do.
+    block = next(b for b in doc["steps"] if b["mode"] == "asynchronous")
     motion = motion_from_step(block, cell.joint_names())
     assert motion.mode == DualArmMotion.ASYNCHRONOUS
     # Move the first grasp to an instant where its own arm moves.

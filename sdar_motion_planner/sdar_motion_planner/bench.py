@@ -239,10 +239,10 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.suite and args.instances:
         raise ValueError("choose --suite NAME or --instances PATH..., not both")
     if args.suite or args.instances:
-        from .evaluation import METHODS, file_cases
+        from .evaluation import DEFAULT_METHODS, METHODS, file_cases
         from .evaluation_runner import run_suite
 
-        methods = tuple(m for m in (args.methods or "").split(",") if m) or tuple(METHODS)
+        methods = tuple(m for m in (args.methods or "").split(",") if m) or DEFAULT_METHODS
         unknown = [m for m in methods if m not in METHODS]
         if unknown:
             raise ValueError(f"unknown method(s) {unknown}: expected some of {list(METHODS)}")

@@ -294,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--methods",
         default=None,
-        help="--suite: comma-separated methods to run (default: all; e.g. sdar)",
+        help="--suite: comma-separated methods to run (default: the paper's four; also sdar_async)",
     )
     bench.add_argument(
         "--workers", type=int, default=None, help="parallel processes (default: all cores)"

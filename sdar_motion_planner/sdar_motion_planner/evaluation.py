@@ -49,6 +49,8 @@ METHODS: dict[str, dict[str, Any]] = {
         "label": "SDAR async",
     },
 }
+# The paper's four, run when no --methods are given (sdar_async on request).
+DEFAULT_METHODS = ("sdar", "sdar_t_plain", "baseline_plain", "baseline_sdar_m")
 # Methods whose plans are replayed in the mesh simulation.
 REPLAYED = ("sdar", "sdar_async")
 SUITES = ("quick", "paper", "scale", "dense")
@@ -348,7 +350,10 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "step_lower_bound": 0,
         "step_lower_bound_grasp_room": 0,
         "makespan_s": 0.0,
+        "synchronous_makespan_s": 0.0,
         "arm_idle_fraction": None,
+        "blocks": None,
+        "schedule_time_s": 0.0,
         "plan_time_s": round(wall, 4),
         "step_plan_times_s": [],
         "ik_time_s": 0.0,

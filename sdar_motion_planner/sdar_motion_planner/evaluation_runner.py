@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .evaluation import METHODS, Case, failure_row, run_case, suite_cases
+from .evaluation import DEFAULT_METHODS, METHODS, Case, failure_row, run_case, suite_cases
 from .evaluation_report import make_plots, report
 from .evaluation_summary import summarise
 
@@ -106,7 +106,7 @@ def run_suite(
     *,
     cell_file: str | Path,
     workers: int | None = None,
-    methods: Sequence[str] = tuple(METHODS),
+    methods: Sequence[str] = DEFAULT_METHODS,
     cases: Sequence[Case] | None = None,
     replay: bool = True,
     case_timeout: float = CASE_TIMEOUT,

@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 
-from sdar_motion_planner.evaluation import METHODS, Case, run_case, suite_cases
+from sdar_motion_planner.evaluation import DEFAULT_METHODS, Case, run_case, suite_cases
 from sdar_motion_planner.evaluation_runner import run_suite
 
 CELL = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
@@ -19,7 +19,7 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     doc = run_suite("unit", tmp_path, cell_file=CELL, workers=2, cases=[Case("D", 4, 0)])
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["format"] == "sdar-bench/1"
-    assert {r["method"] for r in results["results"]} == set(METHODS)
+    assert {r["method"] for r in results["results"]} == set(DEFAULT_METHODS)
     sdar = next(r for r in results["results"] if r["method"] == "sdar")
     assert sdar["success"] and sdar["validate"] == "valid"
     # Every SDAR plan is replayed in the mesh simulation and held to the floor.
