@@ -263,8 +263,8 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
                 f"{f['actions'] - f['searched_actions']} beyond SDAR-T's order searched from "
                 f"the start table ({f['searched_actions']}); by reason: {why}."
             )
-    t = s["step_plan_time_s"]["sdar"]
-    if t["median"] is not None:
+    t = s["step_plan_time_s"].get("sdar") or s["step_plan_time_s"].get("sdar_async")
+    if t and t["median"] is not None:
         lines.append(
             f"- SDAR planning time per dual-arm step: median {t['median']} s, p95 {t['p95']} s "
             "(the paper: about 5.7 s with cuRobo on an RTX 4090)."

@@ -72,7 +72,9 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
             "steps": sum(r["steps"] for r in timed),
             "schedule_time_s": _median_p95([r["schedule_time_s"] for r in timed]),
         }
-    out["floors"] = summarise_floors([r for r in rows if r["method"] == "sdar"])
+    # The bounds are of SDAR's plans: sdar_async rows carry them too (the same plans).
+    planned = "sdar" if "sdar" in methods else "sdar_async"
+    out["floors"] = summarise_floors([r for r in rows if r["method"] == planned])
     out["actions_ratio_baseline_over_sdar"] = {
         k: {"mean": round(statistics.mean(v), 3), "min": round(min(v), 3), "cases": len(v)}
         for k, v in sorted(ratios.items())
