@@ -450,7 +450,8 @@ class RearrangeAction:
         result_metrics.action_lower_bound = bounds.action_lower_bound
         result_metrics.single_arm_actions = bounds.single_arm_actions
         result_metrics.single_arm_actions_exact = bounds.mfvs_exact
-        result_metrics.steps = len(steps)
+        # Dual-arm steps planned (an asynchronous plan runs them in fewer blocks).
+        result_metrics.steps = int(metrics.get("steps", len(steps)))
         result_metrics.step_lower_bound = bounds.step_lower_bound
         result_metrics.makespan_s = float(metrics["makespan_s"])
         result_metrics.plan_time_s = float(metrics["plan_time_s"])
@@ -522,6 +523,11 @@ class RearrangeAction:
             final = world.last_observed or rest.final
             metrics["makespan_s"] = round(metrics["makespan_s"] + rest.metrics["makespan_s"], 4)
             metrics["execution_time_s"] += rest.metrics["execution_time_s"]
+            done = out.steps  # the blocks run before the deviation, then the rest's steps
+            metrics["actions"] = sum(len(b.moves) for b in done) + rest.metrics["actions"]
+            metrics["steps"] = (
+                sum(len(b.extra.get("steps", [0])) for b in done) + rest.metrics["steps"]
+            )
         return status, message, metrics, steps, final, out.timelines
 
 
