@@ -174,3 +174,71 @@ def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, m6
     assert any(s["mode"] == "asynchronous" for s in doc["steps"])
     assert res.metrics.makespan_s == pytest.approx(doc["metrics"]["makespan_s"], abs=1e-3)
     validate_plan(inst, doc, cell)
+
+
+def test_an_object_moved_during_an_asynchronous_run_is_replanned(launch, client_node, tmp_path):
+    """An object moved after a block: the rest is planned step by step from the table."""
+    import json
+
+    from harness import action_goal, call_service, spin_until
+    from sdar_task_planner.arrangement import Pose2
+    from sdar_task_planner.conversions import arrangement_from_msg, arrangement_to_msg
+    from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+    from test_system_end_to_end import (
+        _assert_at_goal,
+        _goal,
+        _instance,
+        _observer,
+        _start_cell,
+    )
+
+    from sdar_interfaces.action import Rearrange
+    from sdar_interfaces.srv import LoadArrangement
+
+    inst, path = _instance("S", 4, 1, tmp_path)
+    from sdar_description.cell import load_cell
+
+    limits = load_cell(REPO / "config" / "cell.yaml").tabletop
+    _start_cell(launch, path, observe_settle=6.0)  # a window to move an object
+    seen = _observer(client_node)
+    moved = {}
+    goal = _goal(inst, tmp_path, asynchronous=True)
+    with action_goal(client_node, Rearrange, "/sdar/rearrange", goal) as (handle, feedback):
+        observing = Rearrange.Feedback.OBSERVING
+        assert spin_while(client_node, lambda: not any(f.phase == observing for f in feedback), 600)
+        _, table = arrangement_from_msg(seen["latest"], name="table")
+        placed = [
+            i
+            for i, p in table.items()
+            if p.close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+            and not inst.start[i].close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+        ]
+        assert placed, "the first block placed no object at its goal"
+        oid = placed[0]
+        for dx, dy in ((0.03, 0), (-0.03, 0), (0, 0.03), (0, -0.03), (0.04, 0.04)):
+            p = table[oid]
+            trial = dict(table)
+            trial[oid] = Pose2(p.x + dx, p.y + dy, p.theta)
+            try:
+                check_arrangement(inst.objects, trial, limits)
+            except InfeasibleError:
+                continue
+            moved[oid] = trial[oid]
+            break
+        assert moved, f"no free spot next to object {oid}"
+        res = call_service(
+            client_node,
+            LoadArrangement,
+            "/sdar/sim/move_objects",
+            LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
+            timeout=1.0,
+            attempts=3,
+        )
+        assert res.success, res.message
+        result = spin_until(client_node, handle.get_result_async(), 600.0).result
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    assert "the rest step by step" in result.message
+    plan = json.loads((tmp_path / "executed.json").read_text())
+    assert any(f"object {oid} is" in note for note in plan["metrics"]["replanned"])
+    spin_while(client_node, lambda: True, 1.0)
+    _assert_at_goal(inst, seen["latest"])

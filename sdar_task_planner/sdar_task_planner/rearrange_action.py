@@ -523,6 +523,7 @@ class RearrangeAction:
             final = world.last_observed or rest.final
             metrics["makespan_s"] = round(metrics["makespan_s"] + rest.metrics["makespan_s"], 4)
             metrics["execution_time_s"] += rest.metrics["execution_time_s"]
+            metrics["replanned"] = [out.deviated, *rest.metrics.get("replanned", [])]
             done = out.steps  # the blocks run before the deviation, then the rest's steps
             metrics["actions"] = sum(len(b.moves) for b in done) + rest.metrics["actions"]
             metrics["steps"] = (
