@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 from harness import NODE_START_TIMEOUT, run_action, spin_while
 from helpers import REPO
+from test_system_execution import _execute
 
 from sdar_interfaces.action import ExecuteDualArmMotion
 from sdar_interfaces.msg import Arrangement, DualArmMotion
 
 pytestmark = pytest.mark.system
-
-EXECUTION_TIMEOUT = 180.0
 
 
 @pytest.fixture(scope="module")
@@ -65,15 +64,7 @@ def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node,
 
     for block in doc["steps"]:  # synchronous blocks too: the shim runs both kinds
         motion = motion_from_step(block, cell.joint_names())
-        feedback: list = []
-        res = run_action(
-            client_node,
-            ExecuteDualArmMotion,
-            "/sdar/execute_motion",
-            ExecuteDualArmMotion.Goal(motion=motion),
-            timeout=EXECUTION_TIMEOUT,
-            feedback=lambda f, seen=feedback: seen.append(f.feedback),
-        )
+        res, feedback = _execute(client_node, motion)
         assert res.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL, res.error_string
         assert feedback and max(f.progress for f in feedback) > 0.99
     spin_while(client_node, lambda: True, 1.0)  # keep observing while things settle
@@ -180,20 +171,17 @@ def test_an_object_moved_during_an_asynchronous_run_is_replanned(launch, client_
     """An object moved after a block: the rest is planned step by step from the table."""
     import json
 
-    from harness import action_goal, call_service, spin_until
-    from sdar_task_planner.arrangement import Pose2
-    from sdar_task_planner.conversions import arrangement_from_msg, arrangement_to_msg
-    from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+    from harness import action_goal, spin_until
     from test_system_end_to_end import (
         _assert_at_goal,
         _goal,
         _instance,
+        _move_a_placed_object,
         _observer,
         _start_cell,
     )
 
     from sdar_interfaces.action import Rearrange
-    from sdar_interfaces.srv import LoadArrangement
 
     inst, path = _instance("S", 4, 1, tmp_path)
     from sdar_description.cell import load_cell
@@ -201,40 +189,11 @@ def test_an_object_moved_during_an_asynchronous_run_is_replanned(launch, client_
     limits = load_cell(REPO / "config" / "cell.yaml").tabletop
     _start_cell(launch, path, observe_settle=6.0)  # a window to move an object
     seen = _observer(client_node)
-    moved = {}
     goal = _goal(inst, tmp_path, asynchronous=True)
     with action_goal(client_node, Rearrange, "/sdar/rearrange", goal) as (handle, feedback):
         observing = Rearrange.Feedback.OBSERVING
         assert spin_while(client_node, lambda: not any(f.phase == observing for f in feedback), 600)
-        _, table = arrangement_from_msg(seen["latest"], name="table")
-        placed = [
-            i
-            for i, p in table.items()
-            if p.close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
-            and not inst.start[i].close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
-        ]
-        assert placed, "the first block placed no object at its goal"
-        oid = placed[0]
-        for dx, dy in ((0.03, 0), (-0.03, 0), (0, 0.03), (0, -0.03), (0.04, 0.04)):
-            p = table[oid]
-            trial = dict(table)
-            trial[oid] = Pose2(p.x + dx, p.y + dy, p.theta)
-            try:
-                check_arrangement(inst.objects, trial, limits)
-            except InfeasibleError:
-                continue
-            moved[oid] = trial[oid]
-            break
-        assert moved, f"no free spot next to object {oid}"
-        res = call_service(
-            client_node,
-            LoadArrangement,
-            "/sdar/sim/move_objects",
-            LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
-            timeout=1.0,
-            attempts=3,
-        )
-        assert res.success, res.message
+        oid = _move_a_placed_object(client_node, seen, inst, limits)
         result = spin_until(client_node, handle.get_result_async(), 600.0).result
     assert result.status == Rearrange.Result.SUCCEEDED, result.message
     assert "the rest step by step" in result.message

@@ -277,13 +277,8 @@ def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, clie
     """Someone moves an object the robot just placed: the next steps start from the table."""
     import json
 
-    from harness import action_goal, call_service, spin_until
+    from harness import action_goal, spin_until
     from sdar_description.cell import load_cell
-    from sdar_task_planner.arrangement import Pose2
-    from sdar_task_planner.conversions import arrangement_from_msg, arrangement_to_msg
-    from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
-
-    from sdar_interfaces.srv import LoadArrangement
 
     inst, path = _instance("S", 4, 1, tmp_path)
     limits = load_cell(REPO / "config" / "cell.yaml").tabletop
@@ -291,45 +286,58 @@ def test_an_object_moved_during_the_run_is_replanned_from_the_table(launch, clie
     # looks at the table after step 0.
     _start_cell(launch, path, observe_settle=6.0)
     seen = _observer(client_node)
-    moved = {}
     with action_goal(client_node, Rearrange, "/sdar/rearrange", _goal(inst, tmp_path)) as (
         handle,
         feedback,
     ):
         observing = Rearrange.Feedback.OBSERVING
         assert spin_while(client_node, lambda: not any(f.phase == observing for f in feedback), 300)
-        _, table = arrangement_from_msg(seen["latest"], name="table")
-        placed = [
-            i
-            for i, p in table.items()
-            if p.close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
-            and not inst.start[i].close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
-        ]
-        assert placed, "step 0 placed no object at its goal"
-        oid = placed[0]
-        for dx, dy in ((0.03, 0), (-0.03, 0), (0, 0.03), (0, -0.03), (0.04, 0.04)):
-            p = table[oid]
-            trial = dict(table)
-            trial[oid] = Pose2(p.x + dx, p.y + dy, p.theta)
-            try:
-                check_arrangement(inst.objects, trial, limits)
-            except InfeasibleError:
-                continue
-            moved[oid] = trial[oid]
-            break
-        assert moved, f"no free spot next to object {oid}"
-        res = call_service(
-            client_node,
-            LoadArrangement,
-            "/sdar/sim/move_objects",
-            LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
-            timeout=1.0,  # well inside the planner's observe_settle window
-            attempts=3,
-        )
-        assert res.success, res.message
+        oid = _move_a_placed_object(client_node, seen, inst, limits)
         result = spin_until(client_node, handle.get_result_async(), 600.0).result
     assert result.status == Rearrange.Result.SUCCEEDED, result.message
     plan = json.loads((tmp_path / "executed.json").read_text())
     assert any(f"object {oid} is" in note for note in plan["metrics"]["replanned"])
     spin_while(client_node, lambda: True, 1.0)
     _assert_at_goal(inst, seen["latest"])
+
+
+def _move_a_placed_object(client_node, seen, inst, limits) -> int:
+    """Move an object the robot has placed at its goal 3-4 cm aside, in the simulation."""
+    from harness import call_service
+    from sdar_task_planner.arrangement import Pose2
+    from sdar_task_planner.conversions import arrangement_from_msg, arrangement_to_msg
+    from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
+
+    from sdar_interfaces.srv import LoadArrangement
+
+    _, table = arrangement_from_msg(seen["latest"], name="table")
+    placed = [
+        i
+        for i, p in table.items()
+        if p.close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+        and not inst.start[i].close_to(inst.goal[i], position_tol=0.01, angle_tol=0.05)
+    ]
+    assert placed, "no object placed at its goal yet"
+    oid = placed[0]
+    moved = {}
+    for dx, dy in ((0.03, 0), (-0.03, 0), (0, 0.03), (0, -0.03), (0.04, 0.04)):
+        p = table[oid]
+        trial = dict(table)
+        trial[oid] = Pose2(p.x + dx, p.y + dy, p.theta)
+        try:
+            check_arrangement(inst.objects, trial, limits)
+        except InfeasibleError:
+            continue
+        moved[oid] = trial[oid]
+        break
+    assert moved, f"no free spot next to object {oid}"
+    res = call_service(
+        client_node,
+        LoadArrangement,
+        "/sdar/sim/move_objects",
+        LoadArrangement.Request(arrangement=arrangement_to_msg(inst.objects, moved)),
+        timeout=1.0,  # well inside the planner's observe_settle window
+        attempts=3,
+    )
+    assert res.success, res.message
+    return oid
