@@ -136,6 +136,9 @@ def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):
     blocks = [s for s in doc["steps"] if s["mode"] == "asynchronous"]
     assert blocks, [s["mode"] for s in doc["steps"]]
     assert all("execution" in s for s in doc["steps"])
+    # A block of one step keeps that step's kind; together they carry every planned move.
+    assert all(s["kind"] == "async" for s in blocks)
+    assert sum(len(s["moves"]) for s in doc["steps"]) == res.metrics.actions
     assert doc["metrics"]["makespan_s"] <= doc["metrics"]["synchronous_makespan_s"]
     assert any("asynchronous block" in m for _, m in phases)
 

@@ -109,7 +109,21 @@ async def run_blocks(
     response, why = await schedule(action, objects, start, steps)
     if response is None:
         return AsyncOutcome(Rearrange.Result.SERVICE_UNAVAILABLE, why, current=dict(start))
-    blocks = [_plan_step(b) for b in json.loads(response.blocks_json)]
+    blocks = []
+    for k, (data, ids) in enumerate(
+        zip(json.loads(response.blocks_json), response.block_steps, strict=True)
+    ):
+        sources = [steps[i] for i in ids.ids]
+        if len(sources) == 1:  # the step unchanged: its kind, grasps and planning time
+            block = PlanStep(
+                k, sources[0].mode, list(sources[0].moves), sources[0].plan_time_s,
+                sources[0].kind, {**sources[0].extra, "steps": list(ids.ids)},
+            )  # fmt: skip
+        else:
+            block = _plan_step(data)
+            block.index = k
+            block.plan_time_s = sum(s.plan_time_s for s in sources)
+        blocks.append(block)
     out = AsyncOutcome(
         Rearrange.Result.SUCCEEDED,
         "",
