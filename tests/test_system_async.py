@@ -106,7 +106,7 @@ def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_n
         timeout=60.0,
     )
     assert res.error_code == ExecuteDualArmMotion.Result.INVALID_GOAL
-    assert "moves" in res.error_string and e["arm"] in res.error_string
+    assert "its own arm at rest" in res.error_string and e["arm"] in res.error_string
 
 
 def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):

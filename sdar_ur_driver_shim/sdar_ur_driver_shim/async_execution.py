@@ -89,7 +89,8 @@ def arm_stages(
     )
     own = list(own)
     out = []
-    for k, seg in enumerate(segments(sub, [times[i] for i in own])):
+    rule = "in an asynchronous motion a gripper acts only with its own arm at rest"
+    for k, seg in enumerate(segments(sub, [times[i] for i in own], rule=rule)):
         events = tuple(own[i] for i in seg.events)
         motion, start = seg.motion, seg.t_offset
         event_time = times[events[0]] if events else seg.t_offset

@@ -331,7 +331,11 @@ def trim_hold(traj: DualTrajectory, tol: float = 1e-6) -> DualTrajectory | None:
 
 
 def segments(
-    traj: DualTrajectory, event_times: Sequence[float], *, rest_speed: float = 0.01
+    traj: DualTrajectory,
+    event_times: Sequence[float],
+    *,
+    rest_speed: float = 0.01,
+    rule: str = "grippers are actuated only with both arms at rest",
 ) -> list[Segment]:
     """Split a motion at its gripper events, which must fall where both arms are at rest.
 
@@ -354,7 +358,7 @@ def segments(
             j = int(speed.argmax())
             raise ValueError(
                 f"gripper event {k} at t={t:.3f} s while {traj.names[j]} moves at "
-                f"{speed[j]:.3f} rad/s: grippers are actuated only with both arms at rest"
+                f"{speed[j]:.3f} rad/s: {rule}"
             )
     boundaries = sorted({round(float(t), 6) for t in times} | {0.0})
     boundaries = [b for b in boundaries if b < traj.duration - 1e-6]
