@@ -236,39 +236,31 @@ class AsyncScheduler:
                         start = max(start, let_go - round(e["t"] / DT))
         return start
 
+    def _check_from(self, block: _Block, t, q, events, w0: int) -> None:
+        """Check the timeline from sample ``w0`` on (the events before it only followed)."""
+        split = t[w0] - 1e-9
+        state = check_timeline(
+            self.scene, self.instance, self.cell, t, q, [e for e in events if e["t"] < split],
+            block.state, where="schedule", options=self.options, collisions=False,
+        )  # fmt: skip
+        check_timeline(
+            self.scene, self.instance, self.cell, t[w0:], q[w0:],
+            [e for e in events if e["t"] >= split], state, where="schedule", options=self.options,
+        )  # fmt: skip
+
     def _feasible(self, block: _Block, trial: list[tuple[int, Chunk]]) -> bool:
         """The block with ``trial`` added stays collision-free and robust to late grippers."""
         self.checks += 1
         t, q, qd, _, events = block.arrays(trial)
         w0 = min(s for s, _ in trial)
-        before = [e for e in events if e["t"] < t[w0] - 1e-9]
-        inside = [e for e in events if e["t"] >= t[w0] - 1e-9]
-        o = self.options
         try:
-            state = check_timeline(
-                self.scene, self.instance, self.cell, t, q, before, block.state,
-                where="schedule", options=o, collisions=False,
-            )  # fmt: skip
-            check_timeline(
-                self.scene, self.instance, self.cell, t[w0:], q[w0:], inside, state,
-                where="schedule", options=o,
-            )  # fmt: skip
+            self._check_from(block, t, q, events, w0)
             check_delays(
                 self.scene, self.instance, self.cell, t, q, qd, events, block.state,
-                where="schedule", options=o, after=float(t[w0]),
+                where="schedule", options=self.options, after=float(t[w0]),
             )  # fmt: skip
             for arm in ARMS:
-                ts, qs, late = shifted(t, q, events, arm, DRIFT_TOLERANCE)
-                head = [e for e in late if e["t"] < ts[w0] - 1e-9]
-                state = check_timeline(
-                    self.scene, self.instance, self.cell, ts, qs, head, block.state,
-                    where="schedule", options=o, collisions=False,
-                )  # fmt: skip
-                check_timeline(
-                    self.scene, self.instance, self.cell, ts[w0:], qs[w0:],
-                    [e for e in late if e["t"] >= ts[w0] - 1e-9], state,
-                    where="schedule", options=o,
-                )  # fmt: skip
+                self._check_from(block, *shifted(t, q, events, arm, DRIFT_TOLERANCE), w0)
         except PlanViolation:
             return False
         return True
