@@ -8,7 +8,8 @@ and ``/joint_states`` again and plans the next step from what is on the table:
 drift within the execution tolerance counts as where the plan put it, anything
 beyond is re-planned from its observed pose. Feedback per step and phase,
 cancel (between steps, or during execution through the shim), and the whole
-plan, as executed, written as ``sdar-plan/1``.
+plan, as executed, written as ``sdar-plan/1``. The motion layer and EXECUTE's world
+are in :mod:`.rearrange_worlds`, the ``asynchronous`` goal in :mod:`.rearrange_async`.
 """
 
 from __future__ import annotations
@@ -26,50 +27,33 @@ from sdar_description.tabletop import TabletopLimits, cell_summary, joint_names
 from sensor_msgs.msg import JointState
 
 from sdar_interfaces.action import ExecuteDualArmMotion, Rearrange
-from sdar_interfaces.msg import ArmState, Arrangement
+from sdar_interfaces.msg import Arrangement
 from sdar_interfaces.srv import PlanMotion, ScheduleAsync
 
-from .accounting import ADDED_SINGLE_ARM, candidate_key
-from .arm_activity import arm_idle_fractions
-from .arrangement import Shape
 from .atomic_io import check_writable
 from .conversions import (
-    arrangement_from_msg,
     arrangement_to_msg,
     problem_from_msgs,
-    sub_task_to_msg,
-    task_plan_to_msg,
 )
 from .feasibility import InfeasibleError, check_arrangement, check_objects
 from .observation import reconcile
 from .plan_format import plan_document, write_plan
-from .rearrange_async import run_blocks
-from .rearrange_records import step_from_motion
+from .rearrange_async import rearrange_asynchronous
+from .rearrange_worlds import (
+    STATUS_CODES,
+    STATUS_NAMES,
+    ExecutedWorld,
+    PlanMotionService,
+    rearrange_metrics,
+)
 from .sdar_t import TaskPlannerOptions
 from .session import (
-    SUCCESS,
     PlanOnlyWorld,
     RearrangeSession,
-    StepOutcome,
-    Stop,
     World,
 )
 from .steady_alarms import SteadyAlarms
 
-_STATUS_NAMES = {
-    Rearrange.Result.SUCCEEDED: "SUCCEEDED",
-    Rearrange.Result.INVALID_GOAL: "INVALID_GOAL",
-    Rearrange.Result.PLANNING_FAILED: "PLANNING_FAILED",
-    Rearrange.Result.EXECUTION_FAILED: "EXECUTION_FAILED",
-    Rearrange.Result.CANCELED: "CANCELED",
-    Rearrange.Result.SERVICE_UNAVAILABLE: "SERVICE_UNAVAILABLE",
-    Rearrange.Result.OBSERVATION_FAILED: "OBSERVATION_FAILED",
-    Rearrange.Result.STEP_LIMIT: "STEP_LIMIT",
-    Rearrange.Result.BUSY: "BUSY",
-    Rearrange.Result.FILE_ERROR: "FILE_ERROR",
-    Rearrange.Result.INFEASIBLE: "INFEASIBLE",
-}
-_STATUS_CODES = {name: code for code, name in _STATUS_NAMES.items()}
 # /sdar/objects from a perception node is often best effort: a best-effort subscription
 # matches both reliable and best-effort publishers (a reliable one matches only reliable).
 OBJECTS_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -248,64 +232,6 @@ class RearrangeAction:
             await self._sleep(0.05)
         return [self.joint_positions[j] for j in self.joint_names]
 
-    async def _run_motion(self, goal_handle, motion, index: int) -> tuple[int, str]:
-        """Execute one step's motion through /sdar/execute_motion.
-
-        Returns (Rearrange status, message). A shim that stops answering (no feedback
-        for ``execution_silence`` seconds) fails the goal instead of hanging it.
-        """
-        if not self.executor_client.wait_for_server(timeout_sec=0.0):
-            deadline = time.monotonic() + self.service_timeout
-            while not self.executor_client.server_is_ready():
-                if time.monotonic() > deadline:
-                    return (
-                        Rearrange.Result.SERVICE_UNAVAILABLE,
-                        f"step {index}: no /sdar/execute_motion action server within "
-                        f"{self.service_timeout:.0f} s (is ur_driver_shim_node running?)",
-                    )
-                await self._sleep(0.1)
-        heard = [time.monotonic()]
-
-        def on_feedback(_msg) -> None:
-            heard[0] = time.monotonic()
-
-        sent = self.executor_client.send_goal_async(
-            ExecuteDualArmMotion.Goal(motion=motion), feedback_callback=on_feedback
-        )
-        while not sent.done():
-            if time.monotonic() - heard[0] > self.execution_silence:
-                return (
-                    Rearrange.Result.SERVICE_UNAVAILABLE,
-                    f"step {index}: /sdar/execute_motion did not accept the motion",
-                )
-            await self._sleep(0.02)
-        handle = sent.result()
-        if not handle.accepted:
-            return Rearrange.Result.EXECUTION_FAILED, f"step {index}: the shim refused the motion"
-        result = handle.get_result_async()
-        canceling = False
-        while not result.done():
-            if goal_handle.is_cancel_requested and not canceling:
-                handle.cancel_goal_async()
-                canceling = True
-                heard[0] = time.monotonic()
-            if time.monotonic() - heard[0] > self.execution_silence:
-                return (
-                    Rearrange.Result.EXECUTION_FAILED,
-                    f"step {index}: /sdar/execute_motion went silent for "
-                    f"{self.execution_silence:.0f} s (did ur_driver_shim_node stop?)",
-                )
-            await self._sleep(0.02)
-        outcome = result.result().result
-        if outcome.error_code == ExecuteDualArmMotion.Result.SUCCESSFUL:
-            return Rearrange.Result.SUCCEEDED, ""
-        if canceling or outcome.error_code == ExecuteDualArmMotion.Result.CANCELED:
-            return Rearrange.Result.CANCELED, f"canceled during the execution of step {index}"
-        return (
-            Rearrange.Result.EXECUTION_FAILED,
-            f"step {index}: execution failed ({outcome.error_code}): {outcome.error_string}",
-        )
-
     async def _execute(self, goal_handle) -> Rearrange.Result:
         """Run a goal; one at a time.
 
@@ -388,12 +314,12 @@ class RearrangeAction:
             return self._result(goal_handle, Rearrange.Result.INVALID_GOAL, str(err))
         self.goal_publisher.publish(goal.goal)
         options = self.options
-        motion = _PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks)
+        motion = PlanMotionService(self, goal_handle, objects, goal.allow_fallbacks)
         world: World
         asynchronous = bool(goal.asynchronous)
         q_start = list(self.home)
         if executing and not asynchronous:
-            world = _ExecutedWorld(self, goal_handle, objects, target, motion)
+            world = ExecutedWorld(self, goal_handle, objects, target, motion)
         else:  # asynchronous: every step planned first, then scheduled (and run) in blocks
             world = PlanOnlyWorld(cancel=lambda: goal_handle.is_cancel_requested)
             if executing:
@@ -416,20 +342,20 @@ class RearrangeAction:
             max_steps=goal.max_steps or self.max_steps,
         )
         run = await session.run()
-        status = _STATUS_CODES.get(run.status, Rearrange.Result.PLANNING_FAILED)
+        status = STATUS_CODES.get(run.status, Rearrange.Result.PLANNING_FAILED)
         message, metrics, steps, bounds = run.message, run.metrics, run.steps, run.bounds
         final_seen = getattr(world, "last_observed", None) or run.final
         timelines = None
         if asynchronous and run.success:
-            status, message, metrics, steps, final_seen, timelines = await self._asynchronous(
-                goal_handle, objects, current, target, run, executing, motion, goal.max_steps
+            status, message, metrics, steps, final_seen, timelines = await rearrange_asynchronous(
+                self, goal_handle, objects, current, target, run, executing, motion, goal.max_steps
             )
         success = status == Rearrange.Result.SUCCEEDED
         try:
             document = plan_document(
                 instance_name=path.stem,
                 success=success,
-                status=_STATUS_NAMES[status],
+                status=STATUS_NAMES[status],
                 message=message,
                 cell=cell_summary(self.cell),
                 joint_names=self.joint_names,
@@ -440,31 +366,12 @@ class RearrangeAction:
                 document["timelines"] = timelines
             write_plan(document, path)
         except OSError as err:
-            outcome = f"{_STATUS_NAMES[status]}{': ' + message if message else ''}"
+            outcome = f"{STATUS_NAMES[status]}{': ' + message if message else ''}"
             status = Rearrange.Result.FILE_ERROR
             message = (
                 f"the plan ({outcome}) could not be written to {str(path)!r}: {err.strerror or err}"
             )
-        result_metrics = Rearrange.Result().metrics
-        result_metrics.actions = metrics["actions"]
-        result_metrics.action_lower_bound = bounds.action_lower_bound
-        result_metrics.single_arm_actions = bounds.single_arm_actions
-        result_metrics.single_arm_actions_exact = bounds.mfvs_exact
-        # Dual-arm steps planned (an asynchronous plan runs them in fewer blocks).
-        result_metrics.steps = int(metrics.get("steps", len(steps)))
-        result_metrics.step_lower_bound = bounds.step_lower_bound
-        result_metrics.makespan_s = float(metrics["makespan_s"])
-        result_metrics.plan_time_s = float(metrics["plan_time_s"])
-        result_metrics.ik_time_s = float(metrics["ik_time_s"])
-        result_metrics.motion_time_s = float(metrics["motion_time_s"])
-        result_metrics.execution_time_s = float(metrics["execution_time_s"])
-        result_metrics.synchronous_steps = metrics["modes"].get("synchronous", 0)
-        result_metrics.untangled_steps = metrics["modes"].get("untangled", 0)
-        result_metrics.sequential_steps = metrics["modes"].get("sequential", 0)
-        searched = metrics["searched_actions"]
-        result_metrics.searched_actions = -1 if searched is None else int(searched)
-        result_metrics.added_reasons = list(metrics["added_actions"])
-        result_metrics.added_actions = [int(v) for v in metrics["added_actions"].values()]
+        result_metrics = rearrange_metrics(metrics, bounds, steps=len(steps))
         return self._result(
             goal_handle,
             status,
@@ -473,210 +380,3 @@ class RearrangeAction:
             plan_file=str(path),
             final_arrangement=arrangement_to_msg(objects, final_seen),
         )
-
-    async def _asynchronous(
-        self, goal_handle, objects, current, target, run, executing, motion, max_steps
-    ):
-        """SDAR async on a planned session (:mod:`.rearrange_async`).
-
-        Returns (status, message, metrics, steps, final arrangement, timelines header).
-        """
-
-        def feedback(index: int, phase: int, message: str) -> None:
-            goal_handle.publish_feedback(
-                Rearrange.Feedback(step_index=index, phase=phase, message=message)
-            )
-
-        out = await run_blocks(
-            self, goal_handle, objects, current, target, run.steps, execute=executing,
-            feedback=feedback,
-        )  # fmt: skip
-        steps = list(out.steps)
-        metrics = {
-            **run.metrics,
-            "makespan_s": round(out.makespan_s, 4),
-            "synchronous_makespan_s": round(out.synchronous_makespan_s, 4),
-            "arm_idle_fraction": arm_idle_fractions([s.to_dict() for s in steps]),
-            "execution_time_s": round(out.execution_time_s, 3),
-        }
-        status, message, final = out.status, out.message, out.current
-        if out.deviated and status == Rearrange.Result.SUCCEEDED:
-            # The rest step by step from the observed table, as without ``asynchronous``.
-            self.node.get_logger().warning(f"{out.deviated}: the rest step by step")
-            measured = await self._measured_q()
-            world = _ExecutedWorld(self, goal_handle, objects, target, motion)
-            rest = await RearrangeSession(
-                objects,
-                out.current,
-                target,
-                self.options,
-                motion,
-                q_start=measured or list(self.home),
-                world=world,
-                max_steps=max_steps or self.max_steps,
-            ).run()
-            for step in rest.steps:
-                step.index = len(steps)
-                steps.append(step)
-            status = _STATUS_CODES.get(rest.status, Rearrange.Result.PLANNING_FAILED)
-            message = f"{out.deviated}: the rest step by step; {rest.message}".rstrip("; ")
-            final = world.last_observed or rest.final
-            metrics["makespan_s"] = round(metrics["makespan_s"] + rest.metrics["makespan_s"], 4)
-            metrics["execution_time_s"] += rest.metrics["execution_time_s"]
-            metrics["replanned"] = [out.deviated, *rest.metrics.get("replanned", [])]
-            done = out.steps  # the blocks run before the deviation, then the rest's steps
-            metrics["actions"] = sum(len(b.moves) for b in done) + rest.metrics["actions"]
-            metrics["steps"] = (
-                sum(len(b.extra.get("steps", [0])) for b in done) + rest.metrics["steps"]
-            )
-        return status, message, metrics, steps, final, out.timelines
-
-
-class _PlanMotionService:
-    """The session's motion layer: ``/sdar/plan_motion`` in the motion planner node."""
-
-    def __init__(self, action: RearrangeAction, goal_handle, objects, allow_fallbacks: bool):
-        self.action, self.goal_handle = action, goal_handle
-        self.objects, self.allow_fallbacks = objects, allow_fallbacks
-        self.index = self.remaining = 0  # of the step being planned (feedback)
-
-    async def plan(self, task_plan, current, goal, q, *, accept, index=0) -> StepOutcome:
-        """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING)."""
-        self.index = index
-        self.remaining = remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
-        self.goal_handle.publish_feedback(
-            Rearrange.Feedback(
-                step_index=self.index,
-                phase=Rearrange.Feedback.MOTION_PLANNING,
-                current_sub_task=sub_task_to_msg(task_plan.candidates[0]),
-                objects_remaining=remaining,
-                message=f"{len(task_plan.candidates)} candidate(s)",
-            )
-        )
-        request = PlanMotion.Request(
-            task_plan=task_plan_to_msg(task_plan),
-            current=arrangement_to_msg(self.objects, current),
-            goal=arrangement_to_msg(self.objects, goal),
-            left_state=ArmState(arm="left", object_id=-1),
-            right_state=ArmState(arm="right", object_id=-1),
-            joint_state=JointState(name=self.action.joint_names, position=list(q)),
-            allow_fallbacks=self.allow_fallbacks,
-        )
-        response = await self.action._call(request)
-        if response is None:
-            return StepOutcome(
-                "SERVICE_UNAVAILABLE",
-                f"/sdar/plan_motion did not answer within {self.action.service_timeout:.0f} s, "
-                "twice (is motion_planner_node running?)",
-            )
-        passed = {
-            candidate_key(c): why
-            for c, why in zip(task_plan.candidates, response.passed_over, strict=False)
-            if why
-        }
-        if response.status != PlanMotion.Response.SUCCESS:
-            return StepOutcome(
-                "PLANNING_FAILED",
-                response.message,
-                ik_time_s=response.ik_time_s,
-                motion_time_s=response.motion_time_s,
-                passed=passed,
-            )
-        step = step_from_motion(self.index, response.motion, response.plan_time_s)
-        moved = {m.object_id for m in step.moves}
-        planned = any(moved == set(c.object_ids) for c in task_plan.candidates)
-        return StepOutcome(
-            SUCCESS,
-            step=step,
-            final_q=list(response.motion.trajectory.points[-1].positions),
-            ik_time_s=response.ik_time_s,
-            motion_time_s=response.motion_time_s,
-            added=None if planned else ADDED_SINGLE_ARM,
-            passed=passed,
-            payload=response,
-        )
-
-
-class _ExecutedWorld:
-    """EXECUTE: steps run through ``/sdar/execute_motion``, the table seen on /sdar/objects."""
-
-    def __init__(self, action: RearrangeAction, goal_handle, objects, target, motion) -> None:
-        self.action, self.goal_handle, self.motion = action, goal_handle, motion
-        self.objects, self.target = objects, target
-        self.replanned: list[str] = []
-        self.execution_time_s = 0.0
-        self.last_observed: dict | None = None
-
-    def cancelled(self) -> bool:
-        """A cancel request stops the session before its next step."""
-        return bool(self.goal_handle.is_cancel_requested)
-
-    async def joints(self, planned: list[float]) -> list[float] | Stop:
-        """The measured arm joints (the arms end a step near, not at, the plan)."""
-        measured = await self.action._measured_q()
-        if measured is None:
-            return Stop("OBSERVATION_FAILED", f"no /joint_states for {self.action.joint_names}")
-        return measured
-
-    def _feedback(self, outcome: StepOutcome, index: int, phase: int, message: str) -> None:
-        response = outcome.payload
-        self.goal_handle.publish_feedback(
-            Rearrange.Feedback(
-                step_index=index,
-                phase=phase,
-                current_sub_task=response.motion.sub_task,
-                objects_remaining=self.motion.remaining,
-                message=message,
-            )
-        )
-
-    async def execute(self, outcome: StepOutcome, index: int) -> Stop | None:
-        """Send the step's motion to the shim and wait for its result."""
-        assert outcome.step is not None
-        self._feedback(
-            outcome, index, Rearrange.Feedback.EXECUTING, f"executing {outcome.step.mode} step"
-        )
-        t_exec = time.perf_counter()
-        status, message = await self.action._run_motion(
-            self.goal_handle, outcome.payload.motion, index
-        )
-        elapsed = time.perf_counter() - t_exec
-        self.execution_time_s += elapsed
-        outcome.step.extra["execution"] = {"wall_time_s": round(elapsed, 3)}
-        if status != Rearrange.Result.SUCCEEDED:
-            return Stop(_STATUS_NAMES[status], message)
-        return None
-
-    async def observe(self, outcome: StepOutcome, planned, index: int):
-        """The table after the step: drift within tolerance counts as where the plan put it."""
-        assert outcome.step is not None
-        self._feedback(outcome, index, Rearrange.Feedback.OBSERVING, "observing the table")
-        action = self.action
-        seen = await action._observe(action.joint_stamp + action.observe_settle)
-        if seen is None:
-            return Stop(
-                "OBSERVATION_FAILED", f"after step {index}: no arrangement on /sdar/objects"
-            )
-        try:
-            _, observed = arrangement_from_msg(seen, name="observed")
-            found = reconcile(
-                planned,
-                observed,
-                self.target,
-                position_tol=action.exec_pos_tol,
-                angle_tol=action.exec_angle_tol,
-                symmetric=[i for i, o in self.objects.items() if o.shape is Shape.CYLINDER],
-            )
-            check_arrangement(self.objects, found.poses, action.limits, name="observed")
-        except (ValueError, InfeasibleError) as err:
-            return Stop("OBSERVATION_FAILED", f"after step {index}: {err}")
-        self.last_observed = observed
-        outcome.step.extra["execution"]["observed_error_mm"] = {
-            str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
-        }
-        if found.moved:
-            note = f"after step {index}: " + "; ".join(found.moved.values())
-            self.replanned.append(note)
-            outcome.step.extra["execution"]["replanned"] = list(found.moved.values())
-            action.node.get_logger().warning(f"{note}: re-planning from the table")
-        return found.poses

@@ -21,12 +21,15 @@ from typing import TYPE_CHECKING, Any
 from sdar_interfaces.action import Rearrange
 from sdar_interfaces.srv import ScheduleAsync
 
+from .arm_activity import arm_idle_fractions
 from .arrangement import Pose2, Shape
 from .conversions import arrangement_from_msg, arrangement_to_msg
 from .feasibility import InfeasibleError, check_arrangement
 from .observation import reconcile
 from .plan_format import Move, PlanStep
 from .rearrange_records import motion_from_step
+from .rearrange_worlds import STATUS_CODES, ExecutedWorld, run_motion
+from .session import RearrangeSession
 
 if TYPE_CHECKING:
     from .rearrange_action import RearrangeAction
@@ -142,7 +145,7 @@ async def run_blocks(
         planned = {**out.current, **{m.object_id: m.to_pose for m in block.moves}}
         feedback(k, Rearrange.Feedback.EXECUTING, f"executing {block.mode} block {k}")
         t0 = time.perf_counter()
-        status, message = await action._run_motion(goal_handle, motion, k)
+        status, message = await run_motion(action, goal_handle, motion, k)
         elapsed = time.perf_counter() - t0
         out.execution_time_s += elapsed
         block.extra["execution"] = {"wall_time_s": round(elapsed, 3)}
@@ -177,3 +180,60 @@ async def run_blocks(
             out.steps = blocks[: k + 1]
             return out
     return out
+
+
+async def rearrange_asynchronous(
+    action: RearrangeAction, goal_handle, objects, current, target, run, executing, motion,
+    max_steps,
+):  # fmt: skip
+    """SDAR async on a planned session (the module doc).
+
+    Returns (status, message, metrics, steps, final arrangement, timelines header).
+    """
+
+    def feedback(index: int, phase: int, message: str) -> None:
+        goal_handle.publish_feedback(
+            Rearrange.Feedback(step_index=index, phase=phase, message=message)
+        )
+
+    out = await run_blocks(
+        action, goal_handle, objects, current, target, run.steps, execute=executing,
+        feedback=feedback,
+    )  # fmt: skip
+    steps = list(out.steps)
+    metrics = {
+        **run.metrics,
+        "makespan_s": round(out.makespan_s, 4),
+        "synchronous_makespan_s": round(out.synchronous_makespan_s, 4),
+        "arm_idle_fraction": arm_idle_fractions([s.to_dict() for s in steps]),
+        "execution_time_s": round(out.execution_time_s, 3),
+    }
+    status, message, final = out.status, out.message, out.current
+    if out.deviated and status == Rearrange.Result.SUCCEEDED:
+        # The rest step by step from the observed table, as without ``asynchronous``.
+        action.node.get_logger().warning(f"{out.deviated}: the rest step by step")
+        measured = await action._measured_q()
+        world = ExecutedWorld(action, goal_handle, objects, target, motion)
+        rest = await RearrangeSession(
+            objects,
+            out.current,
+            target,
+            action.options,
+            motion,
+            q_start=measured or list(action.home),
+            world=world,
+            max_steps=max_steps or action.max_steps,
+        ).run()
+        for step in rest.steps:
+            step.index = len(steps)
+            steps.append(step)
+        status = STATUS_CODES.get(rest.status, Rearrange.Result.PLANNING_FAILED)
+        message = f"{out.deviated}: the rest step by step; {rest.message}".rstrip("; ")
+        final = world.last_observed or rest.final
+        metrics["makespan_s"] = round(metrics["makespan_s"] + rest.metrics["makespan_s"], 4)
+        metrics["execution_time_s"] += rest.metrics["execution_time_s"]
+        metrics["replanned"] = [out.deviated, *rest.metrics.get("replanned", [])]
+        done = out.steps  # the blocks run before the deviation, then the rest's steps
+        metrics["actions"] = sum(len(b.moves) for b in done) + rest.metrics["actions"]
+        metrics["steps"] = sum(len(b.extra.get("steps", [0])) for b in done) + rest.metrics["steps"]
+    return status, message, metrics, steps, final, out.timelines
