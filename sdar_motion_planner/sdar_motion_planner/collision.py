@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import coal
 import numpy as np
@@ -67,6 +68,19 @@ def object_transform(spec: ObjectSpec, pose: Pose2) -> npt.NDArray[np.float64]:
     return t
 
 
+# The 2F-85 linkage's link poses per pad opening (rounded to 1 µm), per gripper
+# configuration: every scene of a process shares them (each costs a root search).
+_LINKAGE_POSES: dict[int, tuple[Any, dict[float, dict[str, npt.NDArray[np.float64]]]]] = {}
+
+
+def _linkage_poses(raw: Any) -> dict[float, dict[str, npt.NDArray[np.float64]]]:
+    """The shared pose cache of the gripper configuration ``raw`` (kept alive with it)."""
+    entry = _LINKAGE_POSES.get(id(raw))
+    if entry is None or entry[0] is not raw:
+        entry = _LINKAGE_POSES[id(raw)] = (raw, {})
+    return entry[1]
+
+
 class CollisionScene:
     """The cell's collision model with a fixed set of objects.
 
@@ -93,7 +107,7 @@ class CollisionScene:
         )
         # The 2F-85 linkage's primitives ride on tool0, placed for each arm's opening.
         self._linkage = {link.name for link in cell.gripper.linkage}
-        self._pose_cache: dict[float, dict[str, npt.NDArray[np.float64]]] = {}
+        self._pose_cache = _linkage_poses(cell.gripper.raw)
         self.q_full = pin.neutral(self.model)
         self._gap = OBJECT_BASE_GAP
         # The shape's centre sits gap/2 above the object's centre (the base is trimmed).
