@@ -106,18 +106,7 @@ def _assert_at_goal(inst, arrangement):
     ("category", "n", "seed"),
     [
         ("S", 4, 1),
-        pytest.param(
-            "D",
-            4,
-            1,
-            marks=pytest.mark.xfail(
-                reason="issue 14: in EXECUTE an object observed a few degrees off its planned "
-                "pose is re-planned, and on this 2-cycle the next plan can return the table to "
-                "an arrangement it already had, which the progress rule refuses (passes when "
-                "the slip stays inside the tolerance)",
-                strict=False,
-            ),
-        ),
+        ("D", 4, 1),  # a 2-cycle: an object seen off its goal here is placed again
         ("M", 6, 1),
     ],
 )

@@ -405,6 +405,8 @@ class RearrangeSession:
                 current = planned
                 return finish(seen.status, seen.message)
             current = dict(seen)
+            if monitor is not None:
+                monitor.observed(planned, current)
             q = list(outcome.final_q) if outcome.final_q is not None else q
         return finish("STEP_LIMIT", f"no solution within {self.max_steps} steps")
 

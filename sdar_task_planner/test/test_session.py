@@ -223,3 +223,35 @@ def test_what_a_make_room_step_moved_stays_out_until_the_stuck_object_is_placed(
     assert {t.object_id for c in offered for t in (c.left, c.right) if t.object_id} == {1}
     # Once 1 is at its goal, 6 may go back.
     assert _room_kept(plan, held, {**current, 1: goal[1]}, goal, opts) is plan and not held
+
+
+class _TurnsAPlacedObjectOnce(PlanOnlyWorld):
+    """EXECUTE-like: once every object is at its goal, one is seen turned 0.2 rad."""
+
+    def __init__(self, goal):
+        super().__init__()
+        self.goal, self.turned = goal, None
+
+    async def observe(self, outcome, planned, index):
+        at_goal = all(
+            p.close_to(self.goal[i], position_tol=1e-9, angle_tol=1e-9) for i, p in planned.items()
+        )
+        if self.turned is None and at_goal:
+            self.turned = oid = outcome.step.moves[-1].object_id
+            p = planned[oid]
+            return {**planned, oid: Pose2(p.x, p.y, p.theta + 0.2)}
+        return planned
+
+
+def test_an_object_seen_off_its_goal_is_placed_again_not_refused_as_a_repeat(cell, options):
+    # The table never had the planned arrangement, so putting the object back where the
+    # plan meant it to go is progress (seen in EXECUTE on a 2-cycle: refused as a repeat).
+    instance = generate("R", 6, 0, cell.tabletop)
+    world = _TurnsAPlacedObjectOnce(instance.goal)
+    result = run_sync(_session(instance, cell, options, world=world).run())
+    assert world.turned is not None
+    assert result.success, result.message
+    assert result.metrics["progress_refusals"] == 0
+    assert [m.object_id for m in result.steps[-1].moves] == [world.turned]
+    for oid, pose in result.final.items():
+        assert pose.close_to(instance.goal[oid], position_tol=1e-9, angle_tol=1e-9)
