@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from sdar_description.cell import Cell
 from sdar_task_planner.arrangement import Instance, Pose2, wrap_angle
+from sdar_task_planner.coordination import blocking_indices
 from sdar_task_planner.feasibility import InfeasibleError, check_arrangement
 from sdar_task_planner.plan_format import ASYNC_MODE
 
@@ -336,18 +337,10 @@ def wait_points(
 
 
 def blocking_events(events: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    """The events the other arm waits for: grasps, and releases of a held object.
-
-    An ``open`` while holding nothing only pre-shapes the fingers for the next grasp;
-    the arm moves on without waiting for it (fingers still closing in are narrower).
-    """
-    holding: dict[str, bool] = {}
-    out = []
-    for e in sorted(events, key=lambda e: e["t"]):
-        if e["action"] == "close" or holding.get(e["arm"], False):
-            out.append(e)
-        holding[e["arm"]] = e["action"] == "close"
-    return out
+    """The events the other arm waits for, in time order (:mod:`sdar_task_planner.coordination`)."""
+    index = blocking_indices([e["arm"] for e in events], [e["action"] for e in events],
+                             [e["t"] for e in events])  # fmt: skip
+    return [events[k] for k in sorted(index, key=lambda k: (events[k]["t"], k))]
 
 
 def shifted(

@@ -10,7 +10,8 @@ Coordination (what ``sdar validate`` assumes of an asynchronous block):
 
 - an arm starts a stage's motion (its *wait point*, plan time S) only once every
   *blocking* event of the other arm planned at or before S is confirmed — grasps, and
-  releases of a held object (a pre-shape open is not: it is sent and not waited for);
+  releases of a held object (a pre-shape open is not: it is sent and not waited for;
+  the rule is :mod:`sdar_task_planner.coordination`'s, which the checker applies too);
 - and once the other arm has come within the start lead of S: the motion is stamped to
   start when the other arm's clock reaches S, so the two stay on the plan's relative
   timing;
@@ -49,22 +50,6 @@ class ArmStage:
     motion: DualTrajectory | None
 
 
-def blocking_events(
-    arms: Sequence[str], actions: Sequence[str], times: Sequence[float]
-) -> set[int]:
-    """Indices of the events another arm waits for: grasps and releases of a held object.
-
-    An ``open`` while holding nothing pre-shapes the fingers for the next grasp.
-    """
-    holding: dict[str, bool] = {}
-    out = set()
-    for k in sorted(range(len(times)), key=lambda i: times[i]):
-        if actions[k] == "close" or holding.get(arms[k], False):
-            out.add(k)
-        holding[arms[k]] = actions[k] == "close"
-    return out
-
-
 def arm_stages(
     traj: DualTrajectory,
     joints: Sequence[str],
@@ -78,7 +63,8 @@ def arm_stages(
         traj: the 12-DoF motion.
         joints: the arm's joint names (in ``traj.names``).
         own: indices of the arm's gripper events; ``times``: every event's plan time.
-        blocking: indices of the blocking events (:func:`blocking_events`).
+        blocking: indices of the blocking events
+            (:func:`sdar_task_planner.coordination.blocking_indices`).
 
     Raises:
         ValueError: an event of the arm lies outside the motion or while the arm moves.

@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from sdar_task_planner.coordination import blocking_indices
 
 from sdar_interfaces.action import ExecuteDualArmMotion
 from sdar_interfaces.msg import GripperEvent
 
-from .async_execution import ArmStage, arm_stages, blocking_events, may_start, start_delay
+from .async_execution import ArmStage, arm_stages, may_start, start_delay
 from .execution import DualTrajectory, FingerWatch, ScaledClock
 
 if TYPE_CHECKING:
@@ -34,7 +35,7 @@ def plan_stages(
     """Each arm's stages of an asynchronous motion (raises ValueError on a bad event)."""
     times = [_seconds(e.time_from_start) for e in events]
     actions = ["close" if e.action == GripperEvent.CLOSE else "open" for e in events]
-    blocking = blocking_events([e.arm for e in events], actions, times)
+    blocking = blocking_indices([e.arm for e in events], actions, times)
     return {
         arm: arm_stages(
             traj, names, [k for k, e in enumerate(events) if e.arm == arm], times, blocking

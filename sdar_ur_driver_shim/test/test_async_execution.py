@@ -2,12 +2,8 @@
 
 import numpy as np
 import pytest
-from sdar_ur_driver_shim.async_execution import (
-    arm_stages,
-    blocking_events,
-    may_start,
-    start_delay,
-)
+from sdar_task_planner.coordination import blocking_indices
+from sdar_ur_driver_shim.async_execution import arm_stages, may_start, start_delay
 from sdar_ur_driver_shim.execution import DualTrajectory
 
 NAMES = tuple(f"{a}_j{i}" for a in ("left", "right") for i in range(6))
@@ -53,7 +49,7 @@ def test_a_grasp_while_its_own_arm_moves_is_refused():
 def test_grasps_and_releases_block_pre_shapes_do_not():
     arms = ["left", "left", "left", "right"]
     actions = ["open", "close", "open", "open"]  # pre-shape, grasp, release; right pre-shape
-    assert blocking_events(arms, actions, [0.0, 1.0, 3.0, 0.5]) == {1, 2}
+    assert blocking_indices(arms, actions, [0.0, 1.0, 3.0, 0.5]) == {1, 2}
 
 
 def test_an_arm_waits_for_the_other_arms_blocking_events_and_clock():
