@@ -53,11 +53,12 @@ def densify(
     q = np.asarray(samples, dtype=float)
     if len(q) < 2:
         return q
-    out = [q[:1]]
-    for k in range(len(q) - 1):
-        steps = max(1, int(np.ceil(np.max(np.abs(q[k + 1] - q[k])) / resolution)))
-        out.append(q[k] + np.linspace(0.0, 1.0, steps + 1)[1:, None] * (q[k + 1] - q[k]))
-    return np.concatenate(out)
+    d = np.diff(q, axis=0)
+    steps = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / resolution).astype(int))
+    seg = np.repeat(np.arange(len(d)), steps)  # each new state's segment
+    j = np.arange(len(seg)) - np.repeat(np.cumsum(steps) - steps, steps) + 1
+    frac = j / steps[seg]  # 1/steps, 2/steps, ..., exactly 1 at each segment's end
+    return np.concatenate([q[:1], q[seg] + frac[:, None] * d[seg]])
 
 
 def segment_free(

@@ -35,3 +35,20 @@ def test_an_ompl_path_around_the_objects_is_free_at_the_checkers_resolution(cell
         if planned == 3:
             break
     assert planned == 3
+
+
+def test_densify_keeps_every_sample_and_adds_states_at_most_resolution_apart():
+    rng = np.random.default_rng(3)
+    q = np.cumsum(rng.normal(0.0, 0.03, (200, 12)), axis=0)
+    q[50] = q[49]  # a repeated sample (an arm at rest)
+    out = densify(q, 0.02)
+    steps = np.maximum(1, np.ceil(np.abs(np.diff(q, axis=0)).max(axis=1) / 0.02)).astype(int)
+    ends = np.concatenate([[0], np.cumsum(steps)])
+    assert len(out) == ends[-1] + 1
+    assert np.array_equal(out[ends], q)  # every sample exactly, in order
+    assert np.abs(np.diff(out, axis=0)).max() <= 0.02 + 1e-12
+    # Between two samples the added states lie on the straight segment, evenly spaced.
+    k = int(np.argmax(steps))
+    piece = out[ends[k] : ends[k + 1] + 1]
+    expected = q[k] + np.linspace(0.0, 1.0, steps[k] + 1)[:, None] * (q[k + 1] - q[k])
+    assert np.allclose(piece, expected, atol=1e-12)
