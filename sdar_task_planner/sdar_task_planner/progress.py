@@ -99,7 +99,6 @@ class ProgressMonitor:
     _seen: set[tuple[tuple[int, int, int, int], ...]] = field(default_factory=set)
     _buffered: dict[int, Measure] = field(default_factory=dict)
     _left_goal: dict[int, Measure] = field(default_factory=dict)
-    _new: tuple[tuple[int, int, int, int], ...] | None = None  # the last record's, if new
 
     def __post_init__(self) -> None:
         self._seen.add(_arrangement_key(self.start))
@@ -134,19 +133,6 @@ class ProgressMonitor:
                     )
         return None
 
-    def observed(self, planned: Mapping[int, Pose2], seen: Mapping[int, Pose2]) -> None:
-        """The table after a step is ``seen``, not the ``planned`` arrangement recorded.
-
-        An object found off its planned pose (EXECUTE) means the table never had the
-        planned arrangement: it is forgotten, and the one seen is remembered instead, so
-        that putting that object where it was meant to go is not taken for a repeat.
-        """
-        planned_key, seen_key = _arrangement_key(planned), _arrangement_key(seen)
-        if planned_key != seen_key:
-            if planned_key == self._new:  # new with the step: the table never had it
-                self._seen.discard(planned_key)
-            self._seen.add(seen_key)
-
     def _from_goal(self, m: MoveRecord) -> bool:
         if self.goal is None or m.from_pose is None or m.object_id not in self.goal:
             return False
@@ -160,10 +146,12 @@ class ProgressMonitor:
         after: Mapping[int, Pose2],
         measure_of: Callable[[Mapping[int, Pose2]], Measure],
     ) -> None:
-        """Remember an executed step."""
-        key = _arrangement_key(after)
-        self._new = None if key in self._seen else key
-        self._seen.add(key)
+        """Remember an executed step, ``after`` it as the table was seen.
+
+        An object found off its planned pose (EXECUTE) means the table never had the
+        planned arrangement: putting the object where it was meant to go is no repeat.
+        """
+        self._seen.add(_arrangement_key(after))
         now = None
         for m in moves:
             if m.to_buffer:

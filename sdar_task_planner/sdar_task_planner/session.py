@@ -378,8 +378,6 @@ class RearrangeSession:
                     return finish("PLANNING_FAILED", f"step {index}: {stop}")
             assert outcome.step is not None
             planned = outcome.after(current)
-            if monitor is not None:
-                monitor.record(outcome.records(), planned, self._measure)
             for i in outcome.rescued_for:
                 held.setdefault(i, set()).update(m.object_id for m in outcome.step.moves)
             elapsed = time.perf_counter() - t_plan
@@ -405,8 +403,8 @@ class RearrangeSession:
                 current = planned
                 return finish(seen.status, seen.message)
             current = dict(seen)
-            if monitor is not None:
-                monitor.observed(planned, current)
+            if monitor is not None:  # the table as it is (EXECUTE: not always as planned)
+                monitor.record(outcome.records(), current, self._measure)
             q = list(outcome.final_q) if outcome.final_q is not None else q
         return finish("STEP_LIMIT", f"no solution within {self.max_steps} steps")
 

@@ -267,20 +267,17 @@ def test_pick_and_place_need_one_grasp_free_at_both_ends(room, cell):
     assert res.actions == 2  # 1 leaves, then 0 goes straight to its goal
 
 
-def test_progress_monitor_forgets_an_arrangement_the_table_never_had():
+def test_progress_monitor_remembers_the_table_as_seen_not_as_planned():
     # EXECUTE: object 0 was placed at its goal but is seen turned beyond the tolerance.
     # Placing it at its goal again is not a repeat: the planned arrangement never was.
     start = {0: Pose2(0.2, 0.2, 0.0), 1: Pose2(0.1, 0.0, 0.0)}
     goal = {0: Pose2(0.0, 0.0, 0.0), 1: start[1]}
     monitor = ProgressMonitor(start, goal)
     low = Measure(1, 0)
-    place = [MoveRecord(0, goal[0], False, start[0])]
-    monitor.record(place, goal, lambda _: low)
     seen = {**goal, 0: Pose2(0.0, 0.0, 0.2)}
-    monitor.observed(goal, seen)
+    monitor.record([MoveRecord(0, goal[0], False, start[0])], seen, lambda _: low)
     again = [MoveRecord(0, goal[0], False, seen[0])]
     assert monitor.refusal(again, goal, lambda _: low) is None
-    # The arrangement seen is remembered, and one the table really had stays had.
+    # The arrangement seen is remembered, and so is the start.
     assert "already had" in monitor.refusal([MoveRecord(0, seen[0], False)], seen, lambda _: low)
-    monitor.observed(start, seen)
     assert "already had" in monitor.refusal([MoveRecord(0, start[0], False)], start, lambda _: low)
