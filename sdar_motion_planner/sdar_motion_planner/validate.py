@@ -338,8 +338,8 @@ def wait_points(
 
 def blocking_events(events: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """The events the other arm waits for, in time order (:mod:`sdar_task_planner.coordination`)."""
-    index = blocking_indices([e["arm"] for e in events], [e["action"] for e in events],
-                             [e["t"] for e in events])  # fmt: skip
+    arms, actions = [e["arm"] for e in events], [e["action"] for e in events]
+    index = blocking_indices(arms, actions, [e["t"] for e in events])
     return [events[k] for k in sorted(index, key=lambda k: (events[k]["t"], k))]
 
 

@@ -22,13 +22,18 @@ from sdar_interfaces.action import Rearrange
 from sdar_interfaces.srv import ScheduleAsync
 
 from .arm_activity import arm_idle_fractions
-from .arrangement import Pose2, Shape
-from .conversions import arrangement_from_msg, arrangement_to_msg
-from .feasibility import InfeasibleError, check_arrangement
-from .observation import reconcile
+from .arrangement import Pose2
+from .conversions import arrangement_to_msg
+from .feasibility import InfeasibleError
 from .plan_format import Move, PlanStep
 from .rearrange_records import motion_from_step
-from .rearrange_worlds import STATUS_CODES, ExecutedWorld, run_motion
+from .rearrange_worlds import (
+    STATUS_CODES,
+    ExecutedWorld,
+    observe_table,
+    observed_error_mm,
+    run_motion,
+)
 from .session import RearrangeSession
 
 if TYPE_CHECKING:
@@ -140,7 +145,6 @@ async def run_blocks(
         for b in blocks:
             out.current.update({m.object_id: m.to_pose for m in b.moves})
         return out
-    symmetric = [i for i, o in objects.items() if o.shape is Shape.CYLINDER]
     for k, (block, motion) in enumerate(zip(blocks, response.blocks, strict=True)):
         planned = {**out.current, **{m.object_id: m.to_pose for m in block.moves}}
         feedback(k, Rearrange.Feedback.EXECUTING, f"executing {block.mode} block {k}")
@@ -153,27 +157,13 @@ async def run_blocks(
             out.status, out.message, out.steps = status, message, blocks[: k + 1]
             return out
         feedback(k, Rearrange.Feedback.OBSERVING, "observing the table")
-        seen = await action._observe(action.joint_stamp + action.observe_settle)
         try:
-            if seen is None:
-                raise ValueError("no arrangement on /sdar/objects")
-            _, observed = arrangement_from_msg(seen, name="observed")
-            found = reconcile(
-                planned,
-                observed,
-                target,
-                position_tol=action.exec_pos_tol,
-                angle_tol=action.exec_angle_tol,
-                symmetric=symmetric,
-            )
-            check_arrangement(objects, found.poses, action.limits, name="observed")
+            found, _ = await observe_table(action, objects, planned, target)
         except (ValueError, InfeasibleError) as err:
             out.status = Rearrange.Result.OBSERVATION_FAILED
             out.message, out.steps = f"after block {k}: {err}", blocks[: k + 1]
             return out
-        block.extra["execution"]["observed_error_mm"] = {
-            str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
-        }
+        block.extra["execution"]["observed_error_mm"] = observed_error_mm(found)
         out.current = found.poses
         if found.moved:
             out.deviated = f"after block {k}: " + "; ".join(found.moved.values())

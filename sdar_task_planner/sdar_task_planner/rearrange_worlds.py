@@ -247,32 +247,42 @@ class ExecutedWorld:
         """The table after the step: drift within tolerance counts as where the plan put it."""
         assert outcome.step is not None
         self._feedback(outcome, index, Rearrange.Feedback.OBSERVING, "observing the table")
-        action = self.action
-        seen = await action._observe(action.joint_stamp + action.observe_settle)
-        if seen is None:
-            return Stop(
-                "OBSERVATION_FAILED", f"after step {index}: no arrangement on /sdar/objects"
-            )
         try:
-            _, observed = arrangement_from_msg(seen, name="observed")
-            found = reconcile(
-                planned,
-                observed,
-                self.target,
-                position_tol=action.exec_pos_tol,
-                angle_tol=action.exec_angle_tol,
-                symmetric=[i for i, o in self.objects.items() if o.shape is Shape.CYLINDER],
-            )
-            check_arrangement(self.objects, found.poses, action.limits, name="observed")
+            found, observed = await observe_table(self.action, self.objects, planned, self.target)
         except (ValueError, InfeasibleError) as err:
             return Stop("OBSERVATION_FAILED", f"after step {index}: {err}")
         self.last_observed = observed
-        outcome.step.extra["execution"]["observed_error_mm"] = {
-            str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())
-        }
+        outcome.step.extra["execution"]["observed_error_mm"] = observed_error_mm(found)
         if found.moved:
             note = f"after step {index}: " + "; ".join(found.moved.values())
             self.replanned.append(note)
             outcome.step.extra["execution"]["replanned"] = list(found.moved.values())
-            action.node.get_logger().warning(f"{note}: re-planning from the table")
+            self.action.node.get_logger().warning(f"{note}: re-planning from the table")
         return found.poses
+
+
+async def observe_table(action: RearrangeAction, objects, planned, target):
+    """The next arrangement on /sdar/objects after the arms stopped, reconciled with ``planned``.
+
+    Returns (reconciled, observed poses). Raises ValueError (nothing seen, a bad message)
+    or InfeasibleError (an impossible table).
+    """
+    seen = await action._observe(action.joint_stamp + action.observe_settle)
+    if seen is None:
+        raise ValueError("no arrangement on /sdar/objects")
+    _, observed = arrangement_from_msg(seen, name="observed")
+    found = reconcile(
+        planned,
+        observed,
+        target,
+        position_tol=action.exec_pos_tol,
+        angle_tol=action.exec_angle_tol,
+        symmetric=[i for i, o in objects.items() if o.shape is Shape.CYLINDER],
+    )
+    check_arrangement(objects, found.poses, action.limits, name="observed")
+    return found, observed
+
+
+def observed_error_mm(found) -> dict[str, float]:
+    """Each object's observed distance from its planned pose [mm], for the plan file."""
+    return {str(i): round(e[0] * 1000, 1) for i, e in sorted(found.errors.items())}
