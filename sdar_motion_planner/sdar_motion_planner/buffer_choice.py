@@ -10,7 +10,6 @@ from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
 from sdar_task_planner.order_following import RESEARCH_BUDGET, buffer_keeps_order
-from sdar_task_planner.order_model import GOAL
 from sdar_task_planner.order_search import EXACT_UP_TO
 from sdar_task_planner.sdar_t import SubTask
 
@@ -147,9 +146,10 @@ class BufferChoice(PlannerState):
         ``buffer_candidates`` are asked again with a quick search from after the step
         (:data:`RESEARCH_BUDGET` nodes each): another order may keep the count with the
         buffer where it is (on TRLB's D0.3 20-object table 2-3 that took the plan from
-        29 actions to 27; the optimum is 26). Only with at most ``EXACT_UP_TO`` objects
-        left to move: on larger tables a re-search costs about 0.4 s and finds nothing in
-        its budget (R40: 8 steps took 40 s instead of 3.6 s).
+        29 actions to 27; the optimum is 26). Only on tables of at most ``EXACT_UP_TO``
+        objects in the order's model: on larger ones a re-search costs 0.4-0.7 s and finds
+        nothing in its budget (R40: 8 steps took 40 s instead of 3.6 s; M40: 30 re-searches
+        22 s in 20 steps, with 20 or fewer objects left to move).
         (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
         far buffers kept it in the model, which knows no reach, and the arms could not
         take the objects on from there — two objects went goal → buffer → goal for 48
@@ -171,7 +171,7 @@ class BufferChoice(PlannerState):
                 keep.append(p)
                 if len(keep) == n:
                     return keep
-        if keep or sum(1 for v in self.order.loc if v != GOAL) > EXACT_UP_TO:
+        if keep or len(self.order.loc) > EXACT_UP_TO:
             return keep
         return [
             p
