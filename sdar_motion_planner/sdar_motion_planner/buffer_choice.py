@@ -9,8 +9,7 @@ from sdar_task_planner.arrangement import ObjectSpec, Pose2
 from sdar_task_planner.buffers import sample_buffers
 from sdar_task_planner.geometry import footprints_conflict
 from sdar_task_planner.grasp_constraints import buffer_interference
-from sdar_task_planner.order_following import RESEARCH_BUDGET, buffer_keeps_order
-from sdar_task_planner.order_search import EXACT_UP_TO
+from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.sdar_t import SubTask
 
 from .grasps import fingers_clear, grasp_room
@@ -141,20 +140,11 @@ class BufferChoice(PlannerState):
         The order (SDAR-T's, see :attr:`order`) counts on a buffer in free space; a pose
         that takes the last free grasp of an object the order moves later, or boxes the
         buffered object in, costs actions (``buffer_pose`` in the metrics). At most
-        ``buffer_candidates``; None when the candidate does not follow the order. When
-        with none of them the rest of the order stays as it is, the first
-        ``buffer_candidates`` are asked again with a quick search from after the step
-        (:data:`RESEARCH_BUDGET` nodes each): another order may keep the count with the
-        buffer where it is (on TRLB's D0.3 20-object table 2-3 that took the plan from
-        29 actions to 27; the optimum is 26). Only on tables of at most ``EXACT_UP_TO``
-        objects in the order's model: on larger ones a re-search costs 0.4-0.7 s and finds
-        nothing in its budget (R40: 8 steps took 40 s instead of 3.6 s; M40: 30 re-searches
-        22 s in 20 steps, with 20 or fewer objects left to move).
+        ``buffer_candidates``; None when the candidate does not follow the order.
         (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
         far buffers kept it in the model, which knows no reach, and the arms could not
         take the objects on from there — two objects went goal → buffer → goal for 48
-        steps. Tried again with the re-search, 60 poses out to 0.5 m: 142 actions on the
-        five TRLB 20-object tables against 139 without.)
+        steps.)
         """
         if self.order is None or candidate_key(candidate) not in self.keeping:
             return None
@@ -164,19 +154,10 @@ class BufferChoice(PlannerState):
             if t.object_id is not None
         ]
         room = grasp_room(self.cell)
-        n = self.options.buffer_candidates
         keep: list[Pose2] = []
         for p in targets:  # best first: the first ``buffer_candidates`` that keep it
             if buffer_keeps_order(room, self.objects, self.order, step, oid, p):
                 keep.append(p)
-                if len(keep) == n:
-                    return keep
-        if keep or len(self.order.loc) > EXACT_UP_TO:
-            return keep
-        return [
-            p
-            for p in targets[:n]
-            if buffer_keeps_order(
-                room, self.objects, self.order, step, oid, p, budget=RESEARCH_BUDGET
-            )
-        ]
+                if len(keep) == self.options.buffer_candidates:
+                    break
+        return keep

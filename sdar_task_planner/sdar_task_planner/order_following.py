@@ -17,10 +17,6 @@ from .order_model import BUF, CUR, GOAL, OrderModel, OrderMove, legal, moved
 from .order_search import ORDER_BUDGET, search_order
 from .step_schedule import flatten, scheduled
 
-# Nodes of one quick re-search that asks whether another order keeps the count from
-# after a step (a twelfth of the first search's default budget).
-RESEARCH_BUDGET = ORDER_BUDGET // 12
-
 
 def next_steps(
     model: OrderModel,
@@ -30,7 +26,7 @@ def next_steps(
     lookahead: int = 8,
     separation: float = 0.15,
     research: int = 3,
-    research_budget: int = RESEARCH_BUDGET,
+    research_budget: int = 500,
 ) -> list[tuple[OrderMove, OrderMove | None, bool]]:
     """The dual-arm steps that follow ``order`` from ``loc``, best first.
 
@@ -144,29 +140,18 @@ def buffer_keeps_order(
     step: Iterable[tuple[int, bool]],
     oid: int,
     pose: Pose2,
-    *,
-    budget: int = 0,
 ) -> bool:
     """True when ``step`` with ``oid``'s buffer at ``pose`` keeps ``order``'s action count.
 
     The order counts on a buffer being free space; a real buffer pose can take the last
-    free grasp of an object the order moves later, or leave ``oid`` itself boxed in. It
-    keeps the count when what is left of the order is still legal with the buffer there,
-    or, with ``budget``, when a search from there (the buffer in the model) finds as few
-    actions in all: the buffer breaks the order, not the count.
+    free grasp of an object the order moves later, or leave ``oid`` itself boxed in.
     """
     model, loc, moves = order.model, order.loc, order.moves
     stepped = _after_step(model, loc, moves, list(step))
     if stepped is None:
         return False
     after, rest = stepped
-    placed = model.placed(room, objects, oid, pose)
-    if legal(placed, after, rest):
-        return True
-    if budget <= 0:
-        return False
-    again = search_order(placed, budget=budget, start=after, bound=len(rest) + 1, quick=True)
-    return again is not None
+    return legal(model.placed(room, objects, oid, pose), after, rest)
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,7 +11,7 @@ from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
 from sdar_task_planner.bounds import compute_bounds
 from sdar_task_planner.generators import GeneratorOptions, generate
 from sdar_task_planner.order_following import buffer_keeps_order
-from sdar_task_planner.order_model import BUF, GOAL, OrderModel, OrderMove, legal, moved
+from sdar_task_planner.order_model import GOAL, OrderModel, OrderMove, legal
 from sdar_task_planner.order_search import search_order, single_arm_reference
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order_from_moves
 from sdar_task_planner.task_only import plan_task_only
@@ -181,33 +181,6 @@ def test_a_buffer_pose_that_takes_a_later_grasp_breaks_the_order(room, cell):
     assert not buffer_keeps_order(room, objects, state, step, 0, beside)
     # A step that is not the order's next move keeps nothing, whatever the pose.
     assert not buffer_keeps_order(room, objects, state, [(1, True)], 1, Pose2(0.0, 0.3, 0.0))
-
-
-def test_a_buffer_that_breaks_the_order_but_not_its_count_keeps_it_with_a_re_search(room, cell):
-    # R6-s1 packed: the order puts 5 in a buffer first (7 moves, optimal). A buffer at
-    # (-0.15, 0.14) breaks the rest of that order, but another order from there still
-    # takes 7 moves in all: with a search budget the pose keeps the count.
-    inst = generate(
-        "R",
-        6,
-        1,
-        cell.tabletop,
-        GeneratorOptions(density=1.0, packed=True, jitter=0.0),
-        room=room,
-    )
-    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
-    model = _model(room, cell, inst.objects, inst.start, inst.goal)
-    order, optimal = search_order(model)
-    assert optimal and len(order) == 7 and (order[0].object_id, order[0].to_buffer) == (5, True)
-    state = order_from_moves(inst.objects, inst.start, inst.goal, order, opts)
-    pose = Pose2(-0.15, 0.14, 0.0)
-    assert not buffer_keeps_order(room, inst.objects, state, [(5, True)], 5, pose)
-    assert buffer_keeps_order(room, inst.objects, state, [(5, True)], 5, pose, budget=500)
-    # What the re-search stands for: from the buffer there, 6 more moves finish the table.
-    placed = state.model.placed(room, inst.objects, 5, pose)
-    after = moved(state.loc, state.model.index[5], BUF)
-    again = search_order(placed, start=after, exact_only=True)
-    assert again is not None and len(again[0]) == 6
 
 
 def test_an_order_sent_over_ros_is_rebuilt_or_refused_naming_the_problem(room, cell):
