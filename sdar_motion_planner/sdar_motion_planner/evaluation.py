@@ -272,12 +272,17 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
 REFERENCE_BUDGET = 100_000
 
 
-def grasp_room_reference(instance: Any, cell: Any, *, swaps: bool = False) -> int | None:
+def grasp_room_reference(
+    instance: Any, cell: Any, *, swaps: bool = False, budget: int | None = None
+) -> int | None:
     """The single-arm optimum with grasp room, None if not proven in the search budget.
 
-    ``swaps``: the fewest actions of two arms (2-cycles swapped) instead. See
+    ``swaps``: the fewest actions of two arms (2-cycles swapped) instead; ``budget``: A*
+    nodes (default :data:`REFERENCE_BUDGET` up to 20 objects, 5 000 above). See
     :func:`sdar_task_planner.order_search.single_arm_reference`.
     """
+    if budget is None:
+        budget = REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000
     from sdar_task_planner.grasp_constraints import GraspRoom
     from sdar_task_planner.order_search import single_arm_reference
     from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
@@ -291,7 +296,7 @@ def grasp_room_reference(instance: Any, cell: Any, *, swaps: bool = False) -> in
         instance.goal,
         done=graph.done,
         footprint=graph.successors,
-        budget=REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000,
+        budget=budget,
         swaps=swaps,
     )
 

@@ -153,3 +153,29 @@ def test_bench_names_a_bad_instance_file_before_running_anything(tmp_path, capsy
         code = main(["--cell", str(CELL), "bench", "--instances", str(path), "--out", out])
         assert code == 1 and expected in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_optimum_tool_proves_a_tables_fewest_actions_or_says_none(tmp_path):
+    import subprocess
+    import sys
+
+    from sdar_task_planner.arrangement import Instance, ObjectSpec, Pose2, Shape
+    from sdar_task_planner.instance_io import save_instance
+
+    # Two boxes that trade places: one arm needs a buffer (3 actions), two arms swap (2).
+    objects = {i: ObjectSpec(i, Shape.BOX, (0.04, 0.04, 0.05)) for i in range(2)}
+    start = {0: Pose2(-0.1, 0.0, 0.0), 1: Pose2(0.1, 0.0, 0.0)}
+    path = tmp_path / "swap.yaml"
+    save_instance(Instance("swap", "custom", objects, start, {0: start[1], 1: start[0]}), path)
+    tool = [sys.executable, str(CELL.parents[1] / "tools" / "grasp_room_optimum.py")]
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([*tool, *args], capture_output=True, text=True, timeout=300)
+
+    assert run(str(path)).stdout.startswith("swap: 3 (")
+    assert run(str(path), "--swaps").stdout.startswith("swap: 2 (")
+    # A packed 12-object table is not proven in 10 nodes: nothing is claimed.
+    out = run("--suite", "dense", "--case", "R12-s0-dense", "--budget", "10")
+    assert out.returncode == 0 and out.stdout.startswith("R12-s0-dense: none (")
+    bad = run("--suite", "dense", "--case", "R13-s0")
+    assert bad.returncode == 2 and "no case ['R13-s0'] in suite 'dense'" in bad.stderr
