@@ -170,7 +170,9 @@ def test_the_optimum_tool_proves_a_tables_fewest_actions_or_says_none(tmp_path):
     tool = [sys.executable, str(CELL.parents[1] / "tools" / "grasp_room_optimum.py")]
 
     def run(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([*tool, *args], capture_output=True, text=True, timeout=300)
+        return subprocess.run(
+            [*tool, *args], capture_output=True, text=True, timeout=300, check=False
+        )
 
     assert run(str(path)).stdout.startswith("swap: 3 (")
     assert run(str(path), "--swaps").stdout.startswith("swap: 2 (")
