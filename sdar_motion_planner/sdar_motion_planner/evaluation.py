@@ -27,6 +27,7 @@ report are :mod:`.evaluation_summary` and :mod:`.evaluation_report`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Iterable
@@ -155,11 +156,13 @@ def file_cases(paths: Iterable[str | Path], cell_file: str | Path) -> list[Case]
     return cases
 
 
-def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[str, Any]:
+def run_case(args: tuple) -> dict[str, Any]:
     """Plan one instance with one method, check the plan and, if asked, replay it.
 
-    ``args``: cell file, case, method and (default True) whether to replay a valid plan
-    of a method in :data:`REPLAYED` in the mesh simulation.
+    ``args``: cell file, case, method, (default True) whether to replay a valid plan
+    of a method in :data:`REPLAYED` in the mesh simulation and (default none) a
+    directory where the case's grasp-room optima are kept for its other methods
+    (:func:`cached_references`).
     """
     from sdar_description.cell import load_cell
     from sdar_task_planner.baseline import baseline_next_step
@@ -173,6 +176,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
 
     cell_file, case, method = args[:3]
     replay = bool(args[3]) if len(args) > 3 else True
+    cache = Path(args[4]) if len(args) > 4 and args[4] else None
     spec = METHODS[method]
     cell = load_cell(cell_file)
     if case.path:
@@ -186,8 +190,7 @@ def run_case(args: tuple[str, Case, str] | tuple[str, Case, str, bool]) -> dict[
             generator_options(case),
             room=GraspRoom(cell),
         )
-    reference = grasp_room_reference(instance, cell)
-    dual_reference = grasp_room_reference(instance, cell, swaps=True)
+    reference, dual_reference = cached_references(instance, cell_file, cell, cache)
     t0 = time.perf_counter()
     result = plan_instance(
         instance,
@@ -299,6 +302,38 @@ def grasp_room_reference(
         budget=budget,
         swaps=swaps,
     )
+
+
+def cached_references(
+    instance: Any, cell_file: str | Path, cell: Any, cache: Path | None
+) -> tuple[int | None, int | None]:
+    """The single-arm and the dual-arm grasp-room optima, each computed once per table.
+
+    A suite runs every method of a case on the same table, each in its own process; the
+    optima (up to a minute of A* on a 20-object table) are kept in ``cache`` under a
+    digest of the instance and the cell file, so the case's later methods read them.
+    Without ``cache``, or when the file is missing or unreadable, they are computed.
+    """
+    from sdar_task_planner.atomic_io import write_text_atomic
+    from sdar_task_planner.instance_io import instance_to_dict
+
+    path = None
+    if cache is not None:
+        digest = hashlib.sha256(
+            json.dumps(instance_to_dict(instance), sort_keys=True).encode()
+            + Path(cell_file).read_bytes()
+        ).hexdigest()[:24]
+        path = cache / f"{digest}.json"
+        try:
+            known = json.loads(path.read_text())
+            return known["single_arm"], known["dual_arm"]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    found = grasp_room_reference(instance, cell), grasp_room_reference(instance, cell, swaps=True)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps({"single_arm": found[0], "dual_arm": found[1]}))
+    return found
 
 
 def step_lower_bound_grasp_room(step_lower_bound: int, dual_arm_actions: int | None) -> int:

@@ -142,8 +142,14 @@ def run_suite(
     done = _read_stream(stream, header) if resume else {}
     if not done:
         stream.write_text(json.dumps(header) + "\n")
+    # Method after method: a case's grasp-room optima, computed by its first method, are
+    # read from the cache by the others (two workers would otherwise compute them at once).
+    references = str(out_dir / "references")
     jobs = [
-        (str(cell_file), c, m, replay) for c in cases for m in methods if _job_key(c, m) not in done
+        (str(cell_file), c, m, replay, references)
+        for m in methods
+        for c in cases
+        if _job_key(c, m) not in done
     ]
     rows: list[dict[str, Any]] = list(done.values())
     total = len(rows) + len(jobs)
@@ -164,7 +170,7 @@ def run_suite(
             [conn for _, conn, _ in running.values()] + [p.sentinel for p in running], 0.5
         )
         for proc, (job, conn, start) in list(running.items()):
-            _, case, method, _ = job
+            _, case, method = job[:3]
             wall = time.monotonic() - start
             row = None
             if conn.poll():
