@@ -104,31 +104,43 @@ class BufferChoice(PlannerState):
     ) -> tuple[list[Pose2], list[Pose2] | None] | None:
         """Buffer poses for ``oid`` in ``candidate``, best first, and those that keep the order.
 
-        Sampled (``3 * buffer_candidates``), sorted by :meth:`_regraspable`, and checked
-        against the searched order (:meth:`_keeping_order`; None when the candidate does
-        not follow it). Once per step for a candidate's objects: the candidate with the
-        arms the other way round, and the second pass over a candidate, take the same
-        poses. None when no buffer is free.
+        Sampled (``3 * buffer_candidates``, nearest first), sorted by :meth:`_regraspable`,
+        and checked against the searched order (:meth:`_keeping_order`; None when the
+        candidate does not follow it). When none of them keeps the order's count, a wider
+        draw (:data:`WIDER_DRAW` times ``buffer_candidates``, the nearest of another 400
+        positions) is checked for poses that do. Once per step for a candidate's objects:
+        the candidate with the arms the other way round, and the second pass over a
+        candidate, take the same poses. None when no buffer is free.
         """
         key = (candidate_key(candidate), oid)
         if key in self.buffers:
             return self.buffers[key]
-        targets = sample_buffers(
-            self.objects[oid],
-            objects=self.objects,
-            occupied=remaining,
-            avoid_goals={j: p for j, p in unfinished.items() if j != oid},
-            limits=self.cell.tabletop,
-            near=self._buffer_near(oid, current, goal),
-            rng=self.rng,
-            count=3 * self.options.buffer_candidates,
-            extra_occupied=extra,
-            goal_margin=self._finger_room,
-        )
+        near = self._buffer_near(oid, current, goal)
+
+        def draw(count: int) -> list[Pose2]:
+            return sample_buffers(
+                self.objects[oid],
+                objects=self.objects,
+                occupied=remaining,
+                avoid_goals={j: p for j, p in unfinished.items() if j != oid},
+                limits=self.cell.tabletop,
+                near=near,
+                rng=self.rng,
+                count=count,
+                extra_occupied=extra,
+                goal_margin=self._finger_room,
+            )
+
+        n = self.options.buffer_candidates
+        targets = draw(3 * n)
         found = None
         if targets:
             targets = self._regraspable(oid, targets, remaining, extra, goal)
-            found = (targets, self._keeping_order(candidate, oid, targets))
+            keep = self._keeping_order(candidate, oid, targets)
+            if keep == []:
+                wider = self._regraspable(oid, draw(WIDER_DRAW * n), remaining, extra, goal)
+                keep = self._keeping_order(candidate, oid, wider)
+            found = (targets, keep)
         self.buffers[key] = found
         return found
 
@@ -141,10 +153,10 @@ class BufferChoice(PlannerState):
         that takes the last free grasp of an object the order moves later, or boxes the
         buffered object in, costs actions (``buffer_pose`` in the metrics). At most
         ``buffer_candidates``; None when the candidate does not follow the order.
-        (Sampling further out for a pose that keeps the count was tried: on M30-s0 the
-        far buffers kept it in the model, which knows no reach, and the arms could not
-        take the objects on from there — two objects went goal → buffer → goal for 48
-        steps.)
+        (Before the progress rules, buffers sampled far out kept the count in the model,
+        which knows no reach, and on M30-s0 two objects went goal → buffer → goal for 48
+        steps. The wider draw of :meth:`_buffer_targets` takes the nearest of its
+        positions; measured on 2026-12-24: scale 261 -> 238 actions, M30-s0 37.)
         """
         if self.order is None or candidate_key(candidate) not in self.keeping:
             return None
@@ -161,3 +173,9 @@ class BufferChoice(PlannerState):
                 if len(keep) == self.options.buffer_candidates:
                     break
         return keep
+
+
+# How many more buffer poses (times ``buffer_candidates``) are drawn when none of the
+# nearest keeps the searched order's count (:meth:`BufferChoice._buffer_targets`). The
+# check is the order's rest with the buffer in the model, about 2 ms a pose.
+WIDER_DRAW = 9
