@@ -204,3 +204,60 @@ def test_the_checker_closes_the_fingers_on_the_grasp_width(cell):
     wide = [e for e in closes if e["opening"] > inst.objects[e["object"]].grasp_width + 1e-6]
     assert wide, "the plan no longer holds an object across a side wider than its narrowest"
     validate_plan(inst, doc, cell)
+
+
+def test_a_wider_buffer_draw_finds_a_pose_that_keeps_the_order_where_the_nearest_do_not(cell):
+    from sdar_motion_planner.motion_types import MotionOptions
+    from sdar_task_planner.accounting import candidate_key
+    from sdar_task_planner.generators import GeneratorOptions
+    from sdar_task_planner.grasp_constraints import GraspRoom
+    from sdar_task_planner.order_following import buffer_keeps_order
+    from sdar_task_planner.order_model import OrderModel
+    from sdar_task_planner.order_search import search_order
+    from sdar_task_planner.sdar_t import (
+        ArmTask,
+        dependency_graph,
+        order_from_moves,
+        single_candidates,
+    )
+
+    # R20-s3 packed: the searched order first puts object 12 in a buffer. With one buffer
+    # candidate SDAR-M draws the 3 poses nearest its goal; none leaves the rest of the
+    # order legal, a pose of the wider draw does.
+    room = GraspRoom(cell)
+    packed = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
+    inst = generate("R", 20, 3, cell.tabletop, packed, room=room)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
+    model = OrderModel(
+        room, inst.objects, inst.start, inst.goal, done=graph.done, footprint=graph.successors
+    )
+    order, _ = search_order(model)
+    assert (order[0].object_id, order[0].to_buffer) == (12, True)
+    state = order_from_moves(inst.objects, inst.start, inst.goal, order, opts)
+    candidate = single_candidates(ArmTask.move(12, to_buffer=True), inst.start, inst.goal)[0]
+    planner = MotionPlanner(
+        cell, inst.objects, MotionOptions(buffer_candidates=1), np.random.default_rng(0)
+    )
+    planner.order, planner.keeping, planner.buffers = (
+        state,
+        frozenset({candidate_key(candidate)}),
+        {},
+    )
+    remaining = {i: p for i, p in inst.start.items() if i != 12}
+    found = planner._buffer_targets(candidate, 12, inst.start, inst.goal, remaining, inst.goal, ())
+    assert found is not None
+    nearest, keep = found
+    assert len(nearest) == 3 and len(keep) == 1 and keep[0] not in nearest
+    step = [(12, True)]
+    assert not any(buffer_keeps_order(room, inst.objects, state, step, 12, p) for p in nearest)
+    assert buffer_keeps_order(room, inst.objects, state, step, 12, keep[0])
+    # The pose is free: no other object's footprint, and the table's limits.
+    from sdar_task_planner.geometry import footprints_conflict, outside_distance
+
+    spec = inst.objects[12]
+    assert outside_distance(spec, keep[0], cell.tabletop.x_range, cell.tabletop.y_range) <= 0
+    assert not any(
+        footprints_conflict(spec, keep[0], inst.objects[j], p, margin=cell.tabletop.clearance)
+        for j, p in remaining.items()
+    )
