@@ -156,7 +156,7 @@ class BufferChoice(PlannerState):
         (Before the progress rules, buffers sampled far out kept the count in the model,
         which knows no reach, and on M30-s0 two objects went goal → buffer → goal for 48
         steps. The wider draw of :meth:`_buffer_targets` takes the nearest of its
-        positions; measured on 2026-12-24: scale 261 -> 238 actions, M30-s0 37.)
+        positions; sdar bench on 2026-12-24: scale 261 -> 240 actions, M30-s0 38 -> 37.)
         """
         if self.order is None or candidate_key(candidate) not in self.keeping:
             return None
