@@ -22,10 +22,12 @@ import time
 from pathlib import Path
 
 from sdar_description.cell import load_cell
-from sdar_motion_planner.evaluation import generator_options, grasp_room_reference, suite_cases
-from sdar_task_planner.generators import generate
-from sdar_task_planner.grasp_constraints import GraspRoom
-from sdar_task_planner.instance_io import load_instance
+from sdar_motion_planner.evaluation import (
+    case_instance,
+    file_cases,
+    grasp_room_reference,
+    suite_cases,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -43,24 +45,24 @@ def main(argv: list[str] | None = None) -> int:
     if args.budget < 1:
         parser.error("--budget must be at least 1")
     cell = load_cell(args.cell)
-    tables = [(Path(p).stem, load_instance(p, cell.tabletop)) for p in args.instances]
-    if args.suite:
-        cases = suite_cases(args.suite)
-        unknown = sorted(set(args.case) - {c.name for c in cases})
-        if unknown:
-            parser.error(f"no case {unknown} in suite {args.suite!r}")
-        for c in cases:
-            if not args.case or c.name in args.case:
-                opts = generator_options(c)
-                inst = generate(c.category, c.n, c.seed, cell.tabletop, opts, room=GraspRoom(cell))
-                tables.append((c.name, inst))
-    if not tables:
+    try:
+        cases = file_cases(args.instances, args.cell) if args.instances else []
+        if args.suite:
+            suite = suite_cases(args.suite)
+            unknown = sorted(set(args.case) - {c.name for c in suite})
+            if unknown:
+                raise ValueError(f"no case {unknown} in suite {args.suite!r}")
+            cases += [c for c in suite if not args.case or c.name in args.case]
+    except ValueError as err:
+        parser.error(str(err))
+    if not cases:
         parser.error("name instance files or --suite")
-    for name, inst in tables:
+    for case in cases:
+        instance = case_instance(case, cell)
         t0 = time.perf_counter()
-        found = grasp_room_reference(inst, cell, swaps=args.swaps, budget=args.budget)
+        found = grasp_room_reference(instance, cell, swaps=args.swaps, budget=args.budget)
         took = time.perf_counter() - t0
-        print(f"{name}: {'none' if found is None else found} ({took:.1f} s)", flush=True)
+        print(f"{case.name}: {'none' if found is None else found} ({took:.1f} s)", flush=True)
     return 0
 
 

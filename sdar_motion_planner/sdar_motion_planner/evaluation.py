@@ -156,6 +156,18 @@ def file_cases(paths: Iterable[str | Path], cell_file: str | Path) -> list[Case]
     return cases
 
 
+def case_instance(case: Case, cell: Any) -> Any:
+    """The table of a case: its instance file, or generated with the cell's grasp room."""
+    from sdar_task_planner.generators import generate
+    from sdar_task_planner.grasp_constraints import GraspRoom
+    from sdar_task_planner.instance_io import load_instance
+
+    if case.path:
+        return load_instance(case.path, cell.tabletop)
+    options = generator_options(case)
+    return generate(case.category, case.n, case.seed, cell.tabletop, options, room=GraspRoom(cell))
+
+
 def run_case(args: tuple) -> dict[str, Any]:
     """Plan one instance with one method, check the plan and, if asked, replay it.
 
@@ -166,9 +178,6 @@ def run_case(args: tuple) -> dict[str, Any]:
     """
     from sdar_description.cell import load_cell
     from sdar_task_planner.baseline import baseline_next_step
-    from sdar_task_planner.generators import generate
-    from sdar_task_planner.grasp_constraints import GraspRoom
-    from sdar_task_planner.instance_io import load_instance
 
     from .sdar_m import MotionOptions
     from .tamp import plan_instance
@@ -179,17 +188,7 @@ def run_case(args: tuple) -> dict[str, Any]:
     cache = Path(args[4]) if len(args) > 4 and args[4] else None
     spec = METHODS[method]
     cell = load_cell(cell_file)
-    if case.path:
-        instance = load_instance(case.path, cell.tabletop)
-    else:
-        instance = generate(
-            case.category,
-            case.n,
-            case.seed,
-            cell.tabletop,
-            generator_options(case),
-            room=GraspRoom(cell),
-        )
+    instance = case_instance(case, cell)
     reference, dual_reference = cached_references(instance, cell_file, cell, cache)
     t0 = time.perf_counter()
     result = plan_instance(
