@@ -190,7 +190,7 @@ def run_case(args: tuple) -> dict[str, Any]:
     cell = load_cell(cell_file)
     instance = case_instance(case, cell)
     reference, dual_reference = cached_references(instance, cell_file, cell, cache)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     result = plan_instance(
         instance,
         cell,
@@ -198,7 +198,7 @@ def run_case(args: tuple) -> dict[str, Any]:
         seed=case.seed,
         next_step=baseline_next_step if spec["task"] == "baseline" else None,
     )
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     valid, outcome = False, "not checked (planning failed)"
     document = None
     schedule_time = 0.0
@@ -207,8 +207,10 @@ def run_case(args: tuple) -> dict[str, Any]:
         if spec.get("asynchronous"):
             from .async_schedule import make_asynchronous
 
+            cpu0 = time.process_time()
             document = make_asynchronous(document, instance, cell)
             schedule_time = document["timelines"]["schedule_time_s"]
+            cpu += time.process_time() - cpu0
         try:
             validate_plan(instance, document, cell)
             valid, outcome = True, "valid"
@@ -257,6 +259,9 @@ def run_case(args: tuple) -> dict[str, Any]:
         "blocks": len(document["steps"]) if document is not None else None,
         "schedule_time_s": schedule_time,
         "plan_time_s": round(wall + schedule_time, 4),
+        # CPU time of this process over the same span: below plan_time_s when other
+        # processes had the CPU (the step times are wall-clock, so they grew with it).
+        "plan_cpu_s": round(cpu, 4),
         "step_plan_times_s": m["step_plan_times_s"],
         "ik_time_s": m["ik_time_s"],
         "motion_time_s": m["motion_time_s"],
@@ -394,6 +399,7 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "blocks": None,
         "schedule_time_s": 0.0,
         "plan_time_s": round(wall, 4),
+        "plan_cpu_s": None,
         "step_plan_times_s": [],
         "ik_time_s": 0.0,
         "motion_time_s": 0.0,

@@ -11,6 +11,9 @@ import numpy as np
 from .evaluation import METHODS
 from .evaluation_summary import CONTACT_CLASSES, CONTACT_LABELS
 
+# Planning's CPU share below which report.md says the step times were taken under load.
+LOADED_SHARE = 0.9
+
 
 def _contact_cell(c: dict[str, Any]) -> str:
     if not c["count"]:
@@ -190,6 +193,33 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+def machine_lines(doc: dict[str, Any]) -> list[str]:
+    """What the machine was doing while the suite ran: the step times are wall-clock."""
+    machine = doc.get("machine")
+    if not machine:
+        return []
+    shares = {
+        doc["methods"][m]: v
+        for m, v in doc["summary"].get("planning_cpu_share", {}).items()
+        if v is not None
+    }
+    text = (
+        f"Machine: {machine['cpus']} CPUs, {doc['workers']} workers; 1-minute load average "
+        f"{machine['load_1min_mean']} on average, {machine['load_1min_max']} at most."
+    )
+    if shares:
+        text += " Planning had a CPU " + ", ".join(
+            f"{100 * v:.0f} % of its wall time ({m})" for m, v in shares.items()
+        )
+        text += "."
+        if min(shares.values()) < LOADED_SHARE:
+            text += (
+                f" **Below {100 * LOADED_SHARE:.0f} %: other processes took CPU time from "
+                "planning, so the step times here are longer than on an unloaded machine.**"
+            )
+    return [text, ""]
+
+
 def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
     """report.md: the tables and claims of the study, with the plots."""
     s = doc["summary"]
@@ -202,6 +232,7 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
         "checked by `sdar validate`; a plan that fails it counts as a failure. Execution "
         "time = the plan's makespan (summed trajectory durations, gripper dwells included).",
         "",
+        *machine_lines(doc),
         "| method | success | validated plans | step planning time median / p95 [s] | "
         "makespan, solved plans [s] | idle left / right [% of makespan] |",
         "|---|---|---|---|---|---|",

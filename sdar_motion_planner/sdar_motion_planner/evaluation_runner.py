@@ -158,7 +158,9 @@ def run_suite(
     context = case_context()
     running: dict[Any, tuple[tuple, Any, float]] = {}  # process -> (job, pipe, start)
     pending = list(jobs)
+    loads: list[float] = []  # the machine's 1-minute load average, every half second
     while pending or running:
+        loads.append(os.getloadavg()[0])
         while pending and len(running) < workers:
             job = pending.pop(0)
             parent, child = context.Pipe(duplex=False)
@@ -213,6 +215,11 @@ def run_suite(
         "format": "sdar-bench/1",
         "suite": name,
         "workers": workers,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "load_1min_mean": round(sum(loads) / len(loads), 2) if loads else None,
+            "load_1min_max": round(max(loads), 2) if loads else None,
+        },
         "wall_time_s": round(time.monotonic() - t0, 1),
         "resumed": len(done),
         "case_timeout_s": case_timeout,

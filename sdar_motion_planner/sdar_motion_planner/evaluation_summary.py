@@ -34,6 +34,7 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
     out: dict[str, Any] = {
         "success_rate": {},
         "step_plan_time_s": {},
+        "planning_cpu_share": {},
         "validated": {},
         "makespan_s": {},
         "arm_idle_fraction": {},
@@ -46,6 +47,7 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
         out["step_plan_time_s"][m] = _median_p95(
             [t for r in solved for t in r["step_plan_times_s"]]
         )
+        out["planning_cpu_share"][m] = cpu_share(solved)
         out["makespan_s"][m] = round(sum(r["makespan_s"] for r in solved), 2)
         # Mean over the solved plans of each arm's idle share of its plan's makespan.
         idle = [r["arm_idle_fraction"] for r in solved if r.get("arm_idle_fraction")]
@@ -107,6 +109,18 @@ def summarise(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[st
         else None
     )
     return out
+
+
+def cpu_share(rows: Sequence[dict[str, Any]]) -> float | None:
+    """CPU time over wall time of the rows' planning (None without CPU times).
+
+    Planning is one thread: near 1 when it had a CPU to itself, lower when other
+    processes (more workers than CPUs, or anything else on the machine) took turns with
+    it, and then every wall-clock step time of those rows is longer by about 1 / share.
+    """
+    timed = [r for r in rows if r.get("plan_cpu_s") is not None and r["plan_time_s"] > 0]
+    wall = sum(r["plan_time_s"] for r in timed)
+    return round(sum(r["plan_cpu_s"] for r in timed) / wall, 3) if wall else None
 
 
 def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:

@@ -1,10 +1,13 @@
 """The evaluation suite's pipeline on one small instance: every method, files, claims."""
 
 import json
+import os
 from pathlib import Path
 
 from sdar_motion_planner.evaluation import DEFAULT_METHODS, Case, run_case, suite_cases
+from sdar_motion_planner.evaluation_report import machine_lines
 from sdar_motion_planner.evaluation_runner import run_suite
+from sdar_motion_planner.evaluation_summary import cpu_share
 
 CELL = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
 
@@ -69,7 +72,13 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     idle = results["summary"]["arm_idle_fraction"]["sdar"]
     assert idle == sdar["arm_idle_fraction"] and 0.0 <= idle["left"] < 1.0
     assert results["summary"]["makespan_s"]["sdar"] == round(sdar["makespan_s"], 2)
+    # What the machine was doing: CPUs, load, and how much of a CPU planning had.
+    assert results["machine"]["cpus"] == os.cpu_count()
+    assert results["machine"]["load_1min_max"] >= results["machine"]["load_1min_mean"] >= 0
+    assert 0 < sdar["plan_cpu_s"] <= 1.5 * sdar["plan_time_s"]
+    assert results["summary"]["planning_cpu_share"]["sdar"] == cpu_share([sdar])
     report = (tmp_path / "report.md").read_text()
+    assert f"Machine: {os.cpu_count()} CPUs, 2 workers" in report
     assert "idle left / right" in report
     assert "Execution time, SDAR vs the baseline task planner" in report
     assert "Replay in the mesh simulation" in report
@@ -207,3 +216,26 @@ def test_a_tables_optima_are_read_from_the_cache_or_computed_when_it_is_unreadab
     cached_references(other, CELL, cell, tmp_path)
     assert len(list(tmp_path.iterdir())) == 2
     assert cached_references(inst, CELL, cell, None) == (6, 4)
+
+
+def test_the_report_says_when_step_times_were_taken_on_a_loaded_machine():
+    rows = [
+        {"plan_time_s": 10.0, "plan_cpu_s": 4.0},
+        {"plan_time_s": 10.0, "plan_cpu_s": 6.0},
+        {"plan_time_s": 3.0, "plan_cpu_s": None},  # a failure row: no CPU time
+    ]
+    assert cpu_share(rows) == 0.5
+    assert cpu_share([{"plan_time_s": 2.0}]) is None  # rows of a stream from before
+    doc = {
+        "workers": 2,
+        "methods": {"sdar": "SDAR"},
+        "machine": {"cpus": 2, "load_1min_mean": 3.1, "load_1min_max": 4.0},
+        "summary": {"planning_cpu_share": {"sdar": 0.5}},
+    }
+    (loaded, _) = machine_lines(doc)
+    assert "load average 3.1 on average, 4.0 at most" in loaded
+    assert "50 % of its wall time (SDAR)" in loaded and "longer than on an unloaded" in loaded
+    doc["summary"]["planning_cpu_share"]["sdar"] = 0.97
+    (quiet, _) = machine_lines(doc)
+    assert "97 %" in quiet and "unloaded" not in quiet
+    assert machine_lines({**doc, "machine": None}) == []
