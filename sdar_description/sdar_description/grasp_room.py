@@ -333,27 +333,35 @@ def gripper_hits(
         wrist: include ``wrist_3_link``.
         clearance: [m] closer than this counts as touching.
     """
-    tool0 = tool0_at_grasp(cell, pose, float(size[2]), direction)
+    frame = _grasp_frame(cell, float(size[2]), direction.width, wrist)
+    # tool0 as :func:`tool0_at_grasp` builds it (the same arithmetic, so the same bits),
+    # without the matrix: most neighbours are rejected by the two bounds below.
+    yaw = float(pose[2]) + direction.closing_angle
+    c, s = math.cos(yaw), math.sin(yaw)
+    tx = float(pose[0]) - (-s * frame.off_x + c * frame.off_y)
+    ty = float(pose[1]) - (c * frame.off_x + s * frame.off_y)
     if other_shape == "cylinder":
         other_r = 0.5 * float(other_size[0])
     else:
         other_r = 0.5 * math.hypot(float(other_size[0]), float(other_size[1]))
     h = float(other_size[2])
-    # The neighbour in tool0: its axis at (rx, ry), spanning tool z [z0 - h, z0].
-    dx, dy = float(other_pose[0]) - tool0[0, 3], float(other_pose[1]) - tool0[1, 3]
-    rx = tool0[0, 0] * dx + tool0[1, 0] * dy
-    ry = tool0[0, 1] * dx + tool0[1, 1] * dy
-    z0 = tool0[2, 3]
+    # The neighbour in tool0 (x = y × z, y = closing axis, z = down): its axis at
+    # (rx, ry), spanning tool z [z0 - h, z0].
+    dx, dy = float(other_pose[0]) - tx, float(other_pose[1]) - ty
+    rx = -s * dx + c * dy
+    ry = c * dx + s * dy
+    z0 = frame.z0
     solid_tf = None
-    for opening in grasp_openings(cell, direction.width):
-        grip = gripper_shape(cell, opening, wrist=wrist)
+    for grip in frame.shapes:
         if (
             math.hypot(rx, ry) > grip.reach_xy + other_r + clearance
             or z0 - grip.depth > h + clearance
         ):
             continue
-        c, r = grip.centres, grip.radii + clearance
-        near = (np.hypot(c[:, 0] - rx, c[:, 1] - ry) <= r + other_r) & (c[:, 2] + r >= z0 - h)
+        centres, r = grip.centres, grip.radii + clearance
+        near = (np.hypot(centres[:, 0] - rx, centres[:, 1] - ry) <= r + other_r) & (
+            centres[:, 2] + r >= z0 - h
+        )
         if not near.any():
             continue
         key = (other_shape, tuple(round(float(v), 9) for v in other_size))
@@ -362,10 +370,11 @@ def gripper_hits(
             solid = _SOLID_CACHE.setdefault(key, _solid(other_shape, other_size))
         if solid_tf is None:
             # Neighbour's pose in tool0: tool0^T (R_z(theta), centre at half height).
+            tool0 = np.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
             rel = np.eye(4)
             ct, st = math.cos(float(other_pose[2])), math.sin(float(other_pose[2]))
             world = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
-            rel[:3, :3] = tool0[:3, :3].T @ world
+            rel[:3, :3] = tool0.T @ world
             rel[:3, 3] = [rx, ry, z0 - 0.5 * h]
             solid_tf = _coal_tf(rel)
         req, res = coal.CollisionRequest(), coal.CollisionResult()
@@ -375,6 +384,38 @@ def gripper_hits(
             if coal.collide(grip.geometries[k], grip.placements[k], solid, solid_tf, req, res):
                 return True
     return False
+
+
+@dataclass(frozen=True, slots=True)
+class _GraspFrame:
+    """What :func:`gripper_hits` needs of a grasp beyond its pose (cached per cell).
+
+    Attributes:
+        off_x, off_y: tool0's TCP offset in its x, y [m].
+        z0: tool0's height above the table [m] (:func:`tool0_at_grasp`).
+        shapes: the gripper at both :func:`grasp_openings`.
+    """
+
+    off_x: float
+    off_y: float
+    z0: float
+    shapes: tuple[GripperShape, ...]
+
+
+_FRAME_CACHE: dict[tuple[int, float, float, bool], _GraspFrame] = {}
+
+
+def _grasp_frame(cell: Cell, height: float, width: float, wrist: bool) -> _GraspFrame:
+    key = (id(cell), height, width, wrist)
+    hit = _FRAME_CACHE.get(key)
+    if hit is None:
+        tool0 = tool0_at_grasp(cell, (0.0, 0.0, 0.0), height, GraspDirection(0.0, width))
+        off = cell.gripper.tcp_offset
+        shapes = tuple(gripper_shape(cell, o, wrist=wrist) for o in grasp_openings(cell, width))
+        hit = _FRAME_CACHE[key] = _GraspFrame(
+            float(off[0]), float(off[1]), float(tool0[2, 3]), shapes
+        )
+    return hit
 
 
 def _coal_tf(t: npt.NDArray[np.float64]) -> coal.Transform3s:

@@ -12,7 +12,7 @@ from sdar_task_planner.grasp_constraints import buffer_interference
 from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.sdar_t import SubTask
 
-from .grasps import fingers_clear, grasp_room
+from .grasps import blocked_directions, direction_bit, grasp_room
 from .scene_state import PlannerState
 
 
@@ -57,13 +57,13 @@ class BufferChoice(PlannerState):
         """
         spec = self.objects[oid]
         at_goals = {j: p for j, p in goal.items() if j != oid}
-        for_goal = [
-            g
-            for g in self._grasps[oid]
-            if fingers_clear(
-                self.cell, g, spec, goal[oid], objects=self.objects, neighbours=at_goals
-            )
-        ]
+        bits = 0
+        for g in self._grasps[oid]:
+            bits |= direction_bit(self.cell, spec, g)
+        blocked = blocked_directions(
+            self.cell, spec, goal[oid], objects=self.objects, neighbours=at_goals, wanted=bits
+        )
+        for_goal = bits & ~blocked
         objects = dict(self.objects)
         neighbours = dict(remaining)
         for k, (other, pose) in enumerate(extra):
@@ -72,9 +72,11 @@ class BufferChoice(PlannerState):
         neighbours.pop(oid, None)
 
         def regraspable(pose: Pose2) -> bool:
-            return any(
-                fingers_clear(self.cell, g, spec, pose, objects=objects, neighbours=neighbours)
-                for g in for_goal
+            return bool(
+                for_goal
+                & ~blocked_directions(
+                    self.cell, spec, pose, objects=objects, neighbours=neighbours, wanted=for_goal
+                )
             )
 
         good = [t for t in targets if regraspable(t)] if for_goal else []

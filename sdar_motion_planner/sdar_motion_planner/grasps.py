@@ -39,6 +39,8 @@ from .collision import object_transform
 __all__ = [
     "FingerExtent",
     "Grasp",
+    "blocked_directions",
+    "direction_bit",
     "finger_extent",
     "fingers_clear",
     "grasp_height",
@@ -170,6 +172,35 @@ def fingers_clear(
         if room.blocked(spec, pose, objects[oid], other) >> index & 1:
             return False
     return True
+
+
+def blocked_directions(
+    cell: Cell,
+    spec: ObjectSpec,
+    pose: Pose2,
+    *,
+    objects: Mapping[int, ObjectSpec],
+    neighbours: Mapping[int, Pose2],
+    wanted: int = -1,
+) -> int:
+    """The closing directions some neighbour blocks at ``pose``: a :func:`direction_bit` mask.
+
+    The model of :func:`fingers_clear`, with the same answer for each grasp, asking each
+    neighbour once. ``wanted``: the directions the caller asks about; it stops once all
+    of them are blocked.
+    """
+    room = grasp_room(cell)
+    mask = 0
+    for oid, other in neighbours.items():
+        mask |= room.blocked(spec, pose, objects[oid], other)
+        if mask & wanted == wanted:
+            break
+    return mask
+
+
+def direction_bit(cell: Cell, spec: ObjectSpec, grasp: Grasp) -> int:
+    """The bit of the grasp's closing direction in :func:`blocked_directions` masks."""
+    return 1 << _direction_index(grasp_room(cell), spec, grasp)
 
 
 _ROOMS: dict[int, GraspRoom] = {}

@@ -18,7 +18,7 @@ from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
 from .arm_ik import arm_ik
 from .buffer_choice import BufferChoice
-from .grasps import fingers_clear
+from .grasps import blocked_directions, direction_bit
 from .motion_types import ArmOption, Idle, PassReason, Stage
 
 # Unfinished objects up to which an order's candidate whose buffers all break the order
@@ -62,18 +62,31 @@ class OptionSelection(BufferChoice):
         spec = self.objects[oid]
         start = current[oid]
         neighbours = {j: p for j, p in current.items() if j != oid}
-        grasps = [
-            g
-            for g in self._grasps[oid]
-            if fingers_clear(self.cell, g, spec, start, objects=self.objects, neighbours=neighbours)
+        bits = [direction_bit(self.cell, spec, g) for g in self._grasps[oid]]
+        wanted = 0
+        for b in bits:
+            wanted |= b
+        at_start = blocked_directions(
+            self.cell, spec, start, objects=self.objects, neighbours=neighbours, wanted=wanted
+        )
+        grasps = [(g, b) for g, b in zip(self._grasps[oid], bits, strict=True) if not at_start & b]
+        free = wanted & ~at_start
+        at_targets = [
+            blocked_directions(
+                self.cell,
+                spec,
+                t,
+                objects=self.objects,
+                neighbours=neighbours_at_place,
+                wanted=free,
+            )
+            for t in (targets if grasps else ())
         ]
         combos = [
             (g, t)
-            for g in grasps
-            for t in targets
-            if fingers_clear(
-                self.cell, g, spec, t, objects=self.objects, neighbours=neighbours_at_place
-            )
+            for g, b in grasps
+            for t, at_t in zip(targets, at_targets, strict=True)
+            if not at_t & b
         ]
         if not combos:
             self._arm_failure = (

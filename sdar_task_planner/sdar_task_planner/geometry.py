@@ -56,12 +56,22 @@ def _polygon_gap(p: list[tuple[float, float]], q: list[tuple[float, float]]) -> 
             nx, ny = by - ay, ax - bx
             norm = math.hypot(nx, ny)
             nx, ny = nx / norm, ny / norm
-            pmin = min(x * nx + y * ny for x, y in p)
-            pmax = max(x * nx + y * ny for x, y in p)
-            qmin = min(x * nx + y * ny for x, y in q)
-            qmax = max(x * nx + y * ny for x, y in q)
+            pmin, pmax = _extent(p, nx, ny)
+            qmin, qmax = _extent(q, nx, ny)
             best = max(best, qmin - pmax, pmin - qmax)
     return best
+
+
+def _extent(poly: list[tuple[float, float]], nx: float, ny: float) -> tuple[float, float]:
+    """Smallest and largest projection of the polygon's corners on (nx, ny)."""
+    lo = hi = poly[0][0] * nx + poly[0][1] * ny
+    for x, y in poly[1:]:
+        v = x * nx + y * ny
+        if v < lo:
+            lo = v
+        elif v > hi:
+            hi = v
+    return lo, hi
 
 
 def _polygon_distance(p: list[tuple[float, float]], q: list[tuple[float, float]]) -> float:

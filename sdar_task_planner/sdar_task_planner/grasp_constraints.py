@@ -57,6 +57,7 @@ class GraspRoom:
         self._grasps: dict[ObjectSpec, tuple[GraspDirection, ...]] = {}
         self._pairs: dict[tuple[int | float, ...], int] = {}
         self._reach: dict[ObjectSpec, float] = {}
+        self._reach_of: dict[int, tuple[ObjectSpec, float]] = {}
         self._specs: dict[int, ObjectSpec] = {}
         self._orders: dict[tuple, dict[int, frozenset[int]]] = {}
 
@@ -72,6 +73,9 @@ class GraspRoom:
 
     def reach(self, spec: ObjectSpec) -> float:
         """Radius [m] around the object's centre outside which no neighbour can block a grasp."""
+        known = self._reach_of.get(spec.id)
+        if known is not None and known[0] is spec:  # the caller's object again: no hashing
+            return known[1]
         hit = self._reach.get(spec)
         if hit is None:
             off = self.cell.gripper.tcp_offset
@@ -86,6 +90,7 @@ class GraspRoom:
             )
             hit = (hit.reach_xy if hit else 0.0) + math.hypot(off[0], off[1]) + self.clearance
             self._reach[spec] = hit
+        self._reach_of[spec.id] = (spec, hit)
         return hit
 
     def blocked(
@@ -127,15 +132,17 @@ class GraspRoom:
             hit = self._pairs.get(key)
         if hit is None:
             hit = 0
+            at = (pose.x, pose.y, pose.theta)
+            other_at = (other_pose.x, other_pose.y, other_pose.theta)
             for g, d in enumerate(self.grasps(spec)):
                 if gripper_hits(
                     self.cell,
                     size=spec.size,
-                    pose=(pose.x, pose.y, pose.theta),
+                    pose=at,
                     direction=d,
                     other_shape=other.shape.value,
                     other_size=other.size,
-                    other_pose=(other_pose.x, other_pose.y, other_pose.theta),
+                    other_pose=other_at,
                     wrist=self.wrist,
                     clearance=self.clearance,
                 ):
