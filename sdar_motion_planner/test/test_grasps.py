@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 from sdar_description.gripper import knuckle_at, pinch_point
 from sdar_motion_planner.collision import CollisionScene, object_transform
-from sdar_motion_planner.grasps import finger_extent, grasp_height, sample_grasps
+from sdar_motion_planner.grasps import (
+    blocked_directions,
+    direction_bit,
+    finger_extent,
+    fingers_clear,
+    grasp_height,
+    sample_grasps,
+)
 from sdar_motion_planner.sdar_m import MotionOptions
 from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
 
@@ -70,3 +77,31 @@ def test_finger_tips_keep_off_the_table_on_the_lowest_objects(cell):
     for width in (0.015, 0.03):
         below = finger_extent(cell, width).below
         assert grasp_height(cell, low, width) - below >= 0.004
+
+
+def test_a_grasp_sets_blocked_directions_are_the_grasps_fingers_clear_refuses(cell):
+    """SDAR-M asks once per neighbour for a whole grasp set: the same answer per grasp."""
+    rng = np.random.default_rng(4)
+    objects = {k: ObjectSpec(k, OBJECTS[k % 3].shape, OBJECTS[k % 3].size) for k in range(12)}
+    refused = 0
+    for trial in range(20):
+        poses = {
+            k: Pose2(*rng.uniform(-0.12, 0.12, 2), float(rng.uniform(-np.pi, np.pi)))
+            for k in objects
+        }
+        oid = trial % len(objects)
+        spec, pose = objects[oid], poses.pop(oid)
+        grasps = sample_grasps(cell, spec)
+        mask = blocked_directions(cell, spec, pose, objects=objects, neighbours=poses)
+        for g in grasps:
+            clear = fingers_clear(cell, g, spec, pose, objects=objects, neighbours=poses)
+            assert clear == (not mask & direction_bit(cell, spec, g))
+            refused += not clear
+        # Asked about some directions only, it stops once they are all blocked: those
+        # bits are still exact.
+        wanted = direction_bit(cell, spec, grasps[0])
+        part = blocked_directions(
+            cell, spec, pose, objects=objects, neighbours=poses, wanted=wanted
+        )
+        assert part & wanted == mask & wanted
+    assert refused  # the tables are cluttered enough to block some grasps
