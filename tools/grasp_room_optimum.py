@@ -4,10 +4,11 @@
 ``sdar bench`` reports a plan's actions against the single-arm optimum with grasp room
 (``single_arm_actions_grasp_room``), proven by A* within 100 000 nodes up to 20 objects
 and 5 000 above: larger tables report none. This runs the same exact search (the
-bench's :func:`~sdar_motion_planner.evaluation.grasp_room_reference`, an admissible
+bench's :func:`~sdar_motion_planner.references.grasp_room_search`, an admissible
 heuristic, so an answer is the optimum in the grasp-room model) with the budget given,
 for instance files or a suite's cases. It prints nothing it did not prove: ``none``
-when the budget ran out.
+when the budget ran out, with the fewest actions the search proved necessary
+(``none, at least 40``: the smallest ``g + h`` left on A*'s frontier).
 
 Usage::
 
@@ -22,12 +23,8 @@ import time
 from pathlib import Path
 
 from sdar_description.cell import load_cell
-from sdar_motion_planner.evaluation import (
-    case_instance,
-    file_cases,
-    grasp_room_reference,
-    suite_cases,
-)
+from sdar_motion_planner.evaluation import case_instance, file_cases, suite_cases
+from sdar_motion_planner.references import grasp_room_search
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -60,9 +57,15 @@ def main(argv: list[str] | None = None) -> int:
     for case in cases:
         instance = case_instance(case, cell)
         t0 = time.perf_counter()
-        found = grasp_room_reference(instance, cell, swaps=args.swaps, budget=args.budget)
+        found, least = grasp_room_search(instance, cell, swaps=args.swaps, budget=args.budget)
         took = time.perf_counter() - t0
-        print(f"{case.name}: {'none' if found is None else found} ({took:.1f} s)", flush=True)
+        if found is not None:
+            answer = str(found)
+        elif least is None:
+            answer = "no order in the model"
+        else:
+            answer = f"none, at least {least}"
+        print(f"{case.name}: {answer} ({took:.1f} s)", flush=True)
     return 0
 
 

@@ -27,7 +27,6 @@ report are :mod:`.evaluation_summary` and :mod:`.evaluation_report`.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Iterable
@@ -35,8 +34,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .references import cached_references, step_lower_bound_grasp_room
+
 if TYPE_CHECKING:
     from sdar_task_planner.generators import GeneratorOptions
+
 
 METHODS: dict[str, dict[str, Any]] = {
     "sdar": {"task": "sdar_t", "fallbacks": True, "label": "SDAR"},
@@ -189,7 +191,7 @@ def run_case(args: tuple) -> dict[str, Any]:
     spec = METHODS[method]
     cell = load_cell(cell_file)
     instance = case_instance(case, cell)
-    reference, dual_reference = cached_references(instance, cell_file, cell, cache)
+    refs = cached_references(instance, cell_file, cell, cache)
     t0, cpu0 = time.perf_counter(), time.process_time()
     result = plan_instance(
         instance,
@@ -243,15 +245,18 @@ def run_case(args: tuple) -> dict[str, Any]:
         "actions": m["actions"],
         "action_lower_bound": m["action_lower_bound"],
         "single_arm_actions": m["single_arm_actions"],
-        "single_arm_actions_grasp_room": reference,
-        "dual_arm_actions_grasp_room": dual_reference,
+        "single_arm_actions_grasp_room": refs.single_arm,
+        "dual_arm_actions_grasp_room": refs.dual_arm,
+        # What A* proved at least (the optimum where it was found): a lower bound.
+        "single_arm_actions_grasp_room_bound": refs.single_arm_bound,
+        "dual_arm_actions_grasp_room_bound": refs.dual_arm_bound,
         "buffer_actions": m["buffer_actions"],
         "searched_actions": m["searched_actions"],
         "added_actions": m["added_actions"],
         "steps": m["steps"],
         "step_lower_bound": m["step_lower_bound"],
         "step_lower_bound_grasp_room": step_lower_bound_grasp_room(
-            m["step_lower_bound"], dual_reference
+            m["step_lower_bound"], refs.dual_arm or refs.dual_arm_bound
         ),
         "makespan_s": m["makespan_s"],
         "synchronous_makespan_s": m.get("synchronous_makespan_s", m["makespan_s"]),
@@ -272,83 +277,6 @@ def run_case(args: tuple) -> dict[str, Any]:
         # The replayed plan, written to DIR/plans/ by run_suite (not kept in the row).
         "_plan": document if replayed is not None else None,
     }
-
-
-# A* nodes for the single-arm reference up to 20 objects (R16-dense needs ~90 000, about
-# 15 s; larger tables stay at 5 000: no budget here proves them).
-REFERENCE_BUDGET = 100_000
-
-
-def grasp_room_reference(
-    instance: Any, cell: Any, *, swaps: bool = False, budget: int | None = None
-) -> int | None:
-    """The single-arm optimum with grasp room, None if not proven in the search budget.
-
-    ``swaps``: the fewest actions of two arms (2-cycles swapped) instead; ``budget``: A*
-    nodes (default :data:`REFERENCE_BUDGET` up to 20 objects, 5 000 above). See
-    :func:`sdar_task_planner.order_search.single_arm_reference`.
-    """
-    if budget is None:
-        budget = REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000
-    from sdar_task_planner.grasp_constraints import GraspRoom
-    from sdar_task_planner.order_search import single_arm_reference
-    from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph
-
-    opts = TaskPlannerOptions(margin=cell.tabletop.clearance)
-    graph = dependency_graph(instance.objects, instance.start, instance.goal, opts)
-    return single_arm_reference(
-        GraspRoom(cell),
-        instance.objects,
-        instance.start,
-        instance.goal,
-        done=graph.done,
-        footprint=graph.successors,
-        budget=budget,
-        swaps=swaps,
-    )
-
-
-def cached_references(
-    instance: Any, cell_file: str | Path, cell: Any, cache: Path | None
-) -> tuple[int | None, int | None]:
-    """The single-arm and the dual-arm grasp-room optima, each computed once per table.
-
-    A suite runs every method of a case on the same table, each in its own process; the
-    optima (up to a minute of A* on a 20-object table) are kept in ``cache`` under a
-    digest of the instance and the cell file, so the case's later methods read them.
-    Without ``cache``, or when the file is missing or unreadable, they are computed.
-    """
-    from sdar_task_planner.atomic_io import write_text_atomic
-    from sdar_task_planner.instance_io import instance_to_dict
-
-    path = None
-    if cache is not None:
-        digest = hashlib.sha256(
-            json.dumps(instance_to_dict(instance), sort_keys=True).encode()
-            + Path(cell_file).read_bytes()
-        ).hexdigest()[:24]
-        path = cache / f"{digest}.json"
-        try:
-            known = json.loads(path.read_text())
-            return known["single_arm"], known["dual_arm"]
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
-    found = grasp_room_reference(instance, cell), grasp_room_reference(instance, cell, swaps=True)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(path, json.dumps({"single_arm": found[0], "dual_arm": found[1]}))
-    return found
-
-
-def step_lower_bound_grasp_room(step_lower_bound: int, dual_arm_actions: int | None) -> int:
-    """T_LB, or half the fewest dual-arm actions with grasp room where that is more.
-
-    T_LB counts footprints only; on a packed table the fingers' room forces buffers it
-    does not see, and no plan takes fewer steps than half its actions.
-    """
-    if dual_arm_actions is None:
-        return step_lower_bound
-    return max(step_lower_bound, -(-dual_arm_actions // 2))
 
 
 def explain_contacts(cell: Any, replayed: dict[str, Any]) -> None:
@@ -387,6 +315,8 @@ def failure_row(case: Case, method: str, status: str, message: str, wall: float)
         "single_arm_actions": 0,
         "single_arm_actions_grasp_room": None,
         "dual_arm_actions_grasp_room": None,
+        "single_arm_actions_grasp_room_bound": None,
+        "dual_arm_actions_grasp_room_bound": None,
         "buffer_actions": 0,
         "searched_actions": None,
         "added_actions": {},

@@ -193,6 +193,15 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+def _optimum_cell(row: dict[str, Any]) -> str:
+    """The proven optimum, else ``≥`` what A* proved at least, else a dash."""
+    if row.get("single_arm_actions_grasp_room") is not None:
+        return str(row["single_arm_actions_grasp_room"])
+    if row.get("single_arm_actions_grasp_room_bound") is not None:
+        return f"≥ {row['single_arm_actions_grasp_room_bound']}"
+    return "–"
+
+
 def machine_lines(doc: dict[str, Any]) -> list[str]:
     """What the machine was doing while the suite ran: the step times are wall-clock."""
     machine = doc.get("machine")
@@ -282,7 +291,8 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
             f"- SDAR against the bounds ({f['solved']} of {f['cases']} solved): actions ≤ "
             f"single-arm optimum n + |MFVS| on {f['actions_within_single_arm_optimum']}, ≤ the "
             f"single-arm optimum with grasp room on {f['actions_within_grasp_room_optimum']} "
-            f"(≤ it + 10 % on {f['actions_within_grasp_room_optimum_plus_10pct']}); steps ≤ "
+            f"(≤ it + 10 % on {f['actions_within_grasp_room_optimum_plus_10pct']}; where A* "
+            "did not prove it, against what it proved at least); steps ≤ "
             f"T_LB + 1 on {f['steps_within_lower_bound_plus_1']} (≤ the step bound with grasp "
             f"room + 1 on {f.get('steps_within_grasp_room_lower_bound_plus_1', '–')}: half "
             "the fewest dual-arm actions, where that is more than T_LB)."
@@ -322,15 +332,15 @@ def report(doc: dict[str, Any], plots: Sequence[str]) -> str:
     failures = [r for r in doc["results"] if not r["success"]]
     lines += ["", "## Per case", ""]
     lines += [
-        "| case | method | success | actions (LB) | steps (LB) | execution [s] | "
-        "planning [s] | modes | status |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| case | method | success | actions (LB) | single-arm optimum with grasp room | "
+        "steps (LB) | execution [s] | planning [s] | modes | status |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["results"]:
         modes = ", ".join(f"{k[:4]} {v}" for k, v in r["modes"].items() if v)
         lines.append(
             f"| {r['case']} | {doc['methods'][r['method']]} | {'yes' if r['success'] else 'no'} "
-            f"| {r['actions']} ({r['action_lower_bound']}) | {r['steps']} "
+            f"| {r['actions']} ({r['action_lower_bound']}) | {_optimum_cell(r)} | {r['steps']} "
             f"({r['step_lower_bound']}) | {r['makespan_s']:.1f} | {r['plan_time_s']:.1f} | "
             f"{modes} | {r['status']} |"
         )

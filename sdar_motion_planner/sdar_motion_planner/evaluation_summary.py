@@ -128,7 +128,8 @@ def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
 
     Two references for actions: ``n + |MFVS|`` of the footprint graph, and the
     single-arm optimum with grasp room (higher on packed tables; see
-    :func:`.evaluation.grasp_room_reference`; where it was not proven the footprint one stands in).
+    :func:`.references.grasp_room_search`; where it was not proven, what its A* proved at
+    least, or the footprint one where that is more).
     Unsolved cases count against every floor.
     """
     if not rows:
@@ -138,7 +139,12 @@ def summarise_floors(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
     searched = [r for r in ok if r.get("searched_actions") is not None]
 
     def grasp_ref(r: dict[str, Any]) -> int:
-        return max(r["single_arm_actions"], r.get("single_arm_actions_grasp_room") or 0)
+        # The optimum, else what A* proved at least: a lower bound either way, so a
+        # plan within it (+ 10 %) is within the optimum (+ 10 %).
+        proven = r.get("single_arm_actions_grasp_room")
+        if proven is None:
+            proven = r.get("single_arm_actions_grasp_room_bound")
+        return max(r["single_arm_actions"], proven or 0)
 
     return {
         "cases": len(rows),

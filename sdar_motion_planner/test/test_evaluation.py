@@ -54,9 +54,17 @@ def test_suite_writes_results_report_and_plots(tmp_path):
     # Two arms swap both 2-cycles: 4 actions, so at least 2 steps (T_LB says 2 too).
     assert sdar["dual_arm_actions_grasp_room"] == 4
     assert sdar["step_lower_bound_grasp_room"] == max(sdar["step_lower_bound"], 2)
+    # Proven, so what A* proved at least is the optimum itself.
+    assert sdar["single_arm_actions_grasp_room_bound"] == 6
+    assert sdar["dual_arm_actions_grasp_room_bound"] == 4
     # The optima were computed once for the four methods and kept for the others.
     (kept,) = (tmp_path / "references").iterdir()
-    assert json.loads(kept.read_text()) == {"single_arm": 6, "dual_arm": 4}
+    assert json.loads(kept.read_text()) == {
+        "single_arm": 6,
+        "dual_arm": 4,
+        "single_arm_bound": 6,
+        "dual_arm_bound": 4,
+    }
     assert all(r["dual_arm_actions_grasp_room"] == 4 for r in results["results"])
     floors = results["summary"]["floors"]
     assert floors["cases"] == floors["solved"] == 1
@@ -189,33 +197,40 @@ def test_the_optimum_tool_proves_a_tables_fewest_actions_or_says_none(tmp_path):
 
     assert run(str(path)).stdout.startswith("swap: 3 (")
     assert run(str(path), "--swaps").stdout.startswith("swap: 2 (")
-    # A packed 12-object table is not proven in 10 nodes: nothing is claimed.
+    # A packed 12-object table is not proven in 10 nodes: no optimum is claimed, only
+    # what A* proved necessary: at least its 12 objects, at most the optimum, 16.
     out = run("--suite", "dense", "--case", "R12-s0-dense", "--budget", "10")
-    assert out.returncode == 0 and out.stdout.startswith("R12-s0-dense: none (")
+    assert out.returncode == 0 and out.stdout.startswith("R12-s0-dense: none, at least ")
+    least = int(out.stdout.split("at least ")[1].split()[0])
+    assert 12 <= least <= 16
     bad = run("--suite", "dense", "--case", "R13-s0")
     assert bad.returncode == 2 and "no case ['R13-s0'] in suite 'dense'" in bad.stderr
 
 
 def test_a_tables_optima_are_read_from_the_cache_or_computed_when_it_is_unreadable(tmp_path):
     from sdar_description.cell import load_cell
-    from sdar_motion_planner.evaluation import cached_references
+    from sdar_motion_planner.references import cached_references
     from sdar_task_planner.generators import generate
 
     cell = load_cell(CELL)
     inst = generate("D", 4, 0, cell.tabletop)
     first = cached_references(inst, CELL, cell, tmp_path)
-    assert first == (6, 4)
+    assert first == (6, 4, 6, 4)
     (kept,) = tmp_path.iterdir()
-    kept.write_text('{"single_arm": 7, "dual_arm": 5}')  # what is kept is what is read
-    assert cached_references(inst, CELL, cell, tmp_path) == (7, 5)
-    kept.write_text("{not json")
-    assert cached_references(inst, CELL, cell, tmp_path) == (6, 4)
-    assert json.loads(kept.read_text()) == {"single_arm": 6, "dual_arm": 4}
+    # What is kept is what is read.
+    kept.write_text(
+        '{"single_arm": null, "dual_arm": 5, "single_arm_bound": 5, "dual_arm_bound": 5}'
+    )
+    assert cached_references(inst, CELL, cell, tmp_path) == (None, 5, 5, 5)
+    for unreadable in ("{not json", '{"single_arm": 7, "dual_arm": 5}'):  # or from before
+        kept.write_text(unreadable)
+        assert cached_references(inst, CELL, cell, tmp_path) == (6, 4, 6, 4)
+        assert json.loads(kept.read_text())["single_arm_bound"] == 6
     # Another table has its own entry; no cache computes.
     other = generate("D", 5, 0, cell.tabletop)
     cached_references(other, CELL, cell, tmp_path)
     assert len(list(tmp_path.iterdir())) == 2
-    assert cached_references(inst, CELL, cell, None) == (6, 4)
+    assert cached_references(inst, CELL, cell, None) == (6, 4, 6, 4)
 
 
 def test_the_report_says_when_step_times_were_taken_on_a_loaded_machine():

@@ -23,6 +23,7 @@ import heapq
 import itertools
 import math
 from collections.abc import Iterable, Mapping
+from typing import NamedTuple
 
 from .arrangement import ObjectSpec, Pose2
 from .grasp_constraints import GraspRoom
@@ -60,7 +61,7 @@ def search_order(
     """
     origin = model.start if start is None else start
     if exact_only:
-        found, _, _ = _astar(model, budget, 1.0, origin, bound=bound)
+        found = _astar(model, budget, 1.0, origin, bound=bound).found
         return (found, True) if found is not None else None
     if quick:
         # Nodes cost about in proportion to the objects left: the same work per re-search.
@@ -70,11 +71,11 @@ def search_order(
     for guide in ("regrasp",) if quick else _GUIDES:
         cap = bound if best is None else len(best)
         share = budget if quick else max(budget // len(_GUIDES), 1)
-        found, _, _ = _astar(model, share, 16.0, origin, bound=cap, guide=guide)
+        found = _astar(model, share, 16.0, origin, bound=cap, guide=guide).found
         if found is not None:
             best = found
     if best is None and not quick:
-        best, _, _ = _astar(model, budget, 1000.0, origin, bound=bound, guide="regrasp")
+        best = _astar(model, budget, 1000.0, origin, bound=bound, guide="regrasp").found
     settled, head = model.settle(origin)
     estimate = len(head) + model.lower_bound(settled)
     if best is not None and len(best) <= estimate:
@@ -82,20 +83,20 @@ def search_order(
     left_to_move = sum(1 for v in settled if v != GOAL)
     if best is None or len(best) - estimate <= CLOSE_GAP or left_to_move <= EXACT_UP_TO:
         cap = bound if best is None else len(best)
-        found, _, exhausted = _astar(model, budget, 1.0, origin, bound=cap)
-        if found is not None:
-            return found, True
-        if exhausted and best is not None:
+        exact = _astar(model, budget, 1.0, origin, bound=cap)
+        if exact.found is not None:
+            return exact.found, True
+        if exact.exhausted and best is not None:
             return best, True
     left = 0 if quick else budget
     for w, guide in _PASSES:
         if left <= 0:
             break
         cap = bound if best is None else len(best)
-        found, used, _ = _astar(model, min(left, budget // 4), w, origin, bound=cap, guide=guide)
-        left -= used
-        if found is not None:
-            best = found
+        passed = _astar(model, min(left, budget // 4), w, origin, bound=cap, guide=guide)
+        left -= passed.expanded
+        if passed.found is not None:
+            best = passed.found
     return (best, False) if best is not None else None
 
 
@@ -110,6 +111,26 @@ EXACT_UP_TO = 20
 QUICK_FULL_UP_TO = 16
 
 
+class _Search(NamedTuple):
+    """What one :func:`_astar` run found.
+
+    Attributes:
+        found: the order, None when none was found within the budget.
+        expanded: nodes expanded.
+        exhausted: no order shorter than the bound exists (weight 1) or none was left.
+        lower: (A* proper, weight 1 with the admissible ``h``) no order from the origin
+            has fewer moves: the order's length, or, when the budget ran out, the largest
+            of the smallest ``g + h`` on the frontier at each expansion (the frontier
+            always holds a node of an optimal order with its optimal ``g``), so more
+            budget never lowers it; None for the weighted and guided searches.
+    """
+
+    found: list[OrderMove] | None
+    expanded: int
+    exhausted: bool
+    lower: float | None
+
+
 def _astar(
     model: OrderModel,
     budget: int,
@@ -118,36 +139,41 @@ def _astar(
     *,
     bound: float = math.inf,
     guide: str = "bound",
-) -> tuple[list[OrderMove] | None, int, bool]:
+) -> _Search:
     """A* (weighted by ``weight``) from ``origin`` for an order shorter than ``bound``.
 
     ``guide`` (:data:`_GUIDES`) orders the frontier; the bound prunes with the
-    admissible estimate whatever the guide. Returns the order (None: none within
-    ``budget`` expanded nodes), the nodes expanded and whether the search space below
-    ``bound`` was exhausted.
+    admissible estimate whatever the guide. See :class:`_Search` for the answer.
     """
     start, head = model.settle(origin)
     tie = itertools.count()
     h = model.lower_bound
     order_by, tie_break = _GUIDES[guide](model)
+    exact = weight == 1.0 and guide == "bound"  # A* proper: ordered by g + h
     if len(head) + h(start) >= bound:
-        return None, 0, True
+        return _Search(None, 0, True, bound if exact else None)
     frontier = [(weight * order_by(start), 0, 0, next(tie), start)]
     parent: dict[tuple[int, ...], tuple[tuple[int, ...] | None, list[OrderMove]]] = {
         start: (None, head)
     }
     cost = {start: 0}
     expanded = 0
+    least = 0.0  # the largest frontier minimum so far (A* proper)
     while frontier:
-        _, _, neg_g, _, loc = heapq.heappop(frontier)
+        f, _, neg_g, _, loc = heapq.heappop(frontier)
         g = -neg_g
         if g > cost.get(loc, math.inf):
             continue
+        least = max(least, f)
         if all(v == GOAL for v in loc):
-            return _unwind(parent, loc), expanded, False
+            order = _unwind(parent, loc)
+            return _Search(order, expanded, False, len(order) if exact else None)
         expanded += 1
         if expanded > budget:
-            return None, expanded, False
+            # An optimum not below ``bound`` may have lost its nodes to the pruning, but
+            # then the bound is at most the optimum.
+            lower = min(bound, len(head) + least) if exact else None
+            return _Search(None, expanded, False, lower)
         for move, stepped in model.moves(loc):
             nxt, forced = model.settle(stepped)
             done = list(move) if isinstance(move, tuple) else [move]
@@ -158,12 +184,12 @@ def _astar(
                     continue
                 cost[nxt] = g2
                 parent[nxt] = (loc, [*done, *forced])
-                if order_by is not h:
+                if guide != "bound":  # (a bound method is a new object each time: no `is`)
                     estimate = order_by(nxt)
                 heapq.heappush(
                     frontier, (g2 + weight * estimate, tie_break(nxt), -g2, next(tie), nxt)
                 )
-    return None, expanded, weight == 1.0
+    return _Search(None, expanded, weight == 1.0, bound if exact else None)
 
 
 # The bounded weighted passes after the greedy ones: weight 1.5 found the shortest
@@ -226,6 +252,31 @@ def single_arm_reference(
     could not in this model): a lower bound on a dual-arm plan's actions, and half of it
     on its steps (a step moves at most two objects).
     """
+    return single_arm_search(
+        room, objects, start, goal, done=done, footprint=footprint, budget=budget, swaps=swaps
+    )[0]
+
+
+def single_arm_search(
+    room: GraspRoom,
+    objects: Mapping[int, ObjectSpec],
+    start: Mapping[int, Pose2],
+    goal: Mapping[int, Pose2],
+    *,
+    done: Iterable[int],
+    footprint: Mapping[int, Iterable[int]],
+    budget: int = 5000,
+    swaps: bool = False,
+) -> tuple[int | None, int | None]:
+    """:func:`single_arm_reference` and the fewest actions A* proved necessary.
+
+    The second is the optimum when the first is found, else the smallest ``g + h`` A*
+    left on its frontier (no order has fewer actions: a plan within 10 % of it is within
+    10 % of the optimum); None when no order exists at all.
+    """
     model = OrderModel(room, objects, start, goal, done=done, footprint=footprint, swaps=swaps)
-    found = search_order(model, budget=budget, exact_only=True)
-    return len(found[0]) if found is not None else None
+    result = _astar(model, budget, 1.0, model.start)
+    optimum = len(result.found) if result.found is not None else None
+    if result.exhausted:
+        return None, None
+    return optimum, int(result.lower) if result.lower is not None else None

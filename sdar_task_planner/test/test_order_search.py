@@ -12,7 +12,11 @@ from sdar_task_planner.bounds import compute_bounds
 from sdar_task_planner.generators import GeneratorOptions, generate
 from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.order_model import GOAL, OrderModel, OrderMove, legal
-from sdar_task_planner.order_search import search_order, single_arm_reference
+from sdar_task_planner.order_search import (
+    search_order,
+    single_arm_reference,
+    single_arm_search,
+)
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order_from_moves
 from sdar_task_planner.task_only import plan_task_only
 
@@ -150,6 +154,29 @@ def test_packed_tables_need_no_more_actions_than_one_arm_with_grasp_room(room, c
     res = plan_task_only(inst, cell.tabletop, options=opts, rng=np.random.default_rng(0))
     assert res.success, res.message
     assert res.actions <= reference
+
+
+def test_a_search_out_of_budget_still_proves_how_many_actions_are_needed(room, cell):
+    # A packed table: A* finds the optimum with its budget; with a few nodes it finds
+    # none but proves a bound between the admissible estimate and that optimum.
+    packed = GeneratorOptions(density=1.0, packed=True, jitter=0.0)
+    inst = generate("R", 12, 0, cell.tabletop, packed, room=room)
+    opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
+    graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
+    ref = {"done": graph.done, "footprint": graph.successors}
+    optimum, least = single_arm_search(room, inst.objects, inst.start, inst.goal, **ref)
+    assert optimum is not None and least == optimum
+    model = OrderModel(room, inst.objects, inst.start, inst.goal, **ref)
+    settled, head = model.settle(model.start)
+    estimate = len(head) + model.lower_bound(settled)
+    assert estimate < optimum  # so the bound below has room to be more than the estimate
+    previous = estimate
+    for budget in (1, 10, 100):
+        found, least = single_arm_search(
+            room, inst.objects, inst.start, inst.goal, **ref, budget=budget
+        )
+        assert found is None and previous <= least <= optimum
+        previous = least
 
 
 def _boxed_three_cycle(gap: float):
