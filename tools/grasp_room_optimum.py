@@ -8,7 +8,7 @@ bench's :func:`~sdar_motion_planner.references.grasp_room_search`, an admissible
 heuristic, so an answer is the optimum in the grasp-room model) with the budget given,
 for instance files or a suite's cases. It prints nothing it did not prove: ``none``
 when the budget ran out, with the fewest actions the search proved necessary
-(``none, at least 40``: the smallest ``g + h`` left on A*'s frontier).
+(``none, at least 40``: the largest of A*'s frontier minima of ``g + h``).
 
 Usage::
 

@@ -256,7 +256,8 @@ def run_case(args: tuple) -> dict[str, Any]:
         "steps": m["steps"],
         "step_lower_bound": m["step_lower_bound"],
         "step_lower_bound_grasp_room": step_lower_bound_grasp_room(
-            m["step_lower_bound"], refs.dual_arm or refs.dual_arm_bound
+            m["step_lower_bound"],
+            refs.dual_arm if refs.dual_arm is not None else refs.dual_arm_bound,
         ),
         "makespan_s": m["makespan_s"],
         "synchronous_makespan_s": m.get("synchronous_makespan_s", m["makespan_s"]),

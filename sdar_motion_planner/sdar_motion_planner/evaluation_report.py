@@ -212,16 +212,19 @@ def machine_lines(doc: dict[str, Any]) -> list[str]:
         for m, v in doc["summary"].get("planning_cpu_share", {}).items()
         if v is not None
     }
-    text = (
-        f"Machine: {machine['cpus']} CPUs, {doc['workers']} workers; 1-minute load average "
-        f"{machine['load_1min_mean']} on average, {machine['load_1min_max']} at most."
-    )
+    text = f"Machine: {machine['cpus']} CPUs, {doc['workers']} workers"
+    if machine.get("load_1min_mean") is not None:  # none when every row was resumed
+        text += (
+            f"; 1-minute load average {machine['load_1min_mean']} on average, "
+            f"{machine['load_1min_max']} at most"
+        )
+    text += "."
     if shares:
         text += " Planning had a CPU " + ", ".join(
-            f"{100 * v:.0f} % of its wall time ({m})" for m, v in shares.items()
+            f"{round(100 * v)} % of its wall time ({m})" for m, v in shares.items()
         )
         text += "."
-        if min(shares.values()) < LOADED_SHARE:
+        if min(round(100 * v) for v in shares.values()) < round(100 * LOADED_SHARE):
             text += (
                 f" **Below {100 * LOADED_SHARE:.0f} %: other processes took CPU time from "
                 "planning, so the step times here are longer than on an unloaded machine.**"

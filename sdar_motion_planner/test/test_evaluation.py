@@ -254,3 +254,35 @@ def test_the_report_says_when_step_times_were_taken_on_a_loaded_machine():
     (quiet, _) = machine_lines(doc)
     assert "97 %" in quiet and "unloaded" not in quiet
     assert machine_lines({**doc, "machine": None}) == []
+    # A run that only resumed rows sampled no load: the report says nothing of it.
+    resumed = {**doc, "machine": {"cpus": 2, "load_1min_mean": None, "load_1min_max": None}}
+    assert "load" not in machine_lines(resumed)[0]
+    doc["summary"]["planning_cpu_share"]["sdar"] = 0.896  # prints as 90 %: not flagged
+    assert "unloaded" not in machine_lines(doc)[0]
+
+
+def test_where_no_optimum_is_proven_plans_are_held_to_what_astar_proved():
+    from sdar_motion_planner.evaluation_report import _optimum_cell
+    from sdar_motion_planner.evaluation_summary import summarise_floors
+
+    row = {
+        "success": True,
+        "actions": 44,
+        "single_arm_actions": 30,  # n + |MFVS|
+        "single_arm_actions_grasp_room": None,
+        "single_arm_actions_grasp_room_bound": 41,
+        "steps": 23,
+        "step_lower_bound": 15,
+        "added_actions": {},
+    }
+    floors = summarise_floors([row])
+    # 44 > 41, but 44 <= 1.1 * 41: within 10 % of the optimum, whatever it is.
+    assert floors["actions_within_grasp_room_optimum"] == 0
+    assert floors["actions_within_grasp_room_optimum_plus_10pct"] == 1
+    assert (
+        summarise_floors([{**row, "actions": 46}])["actions_within_grasp_room_optimum_plus_10pct"]
+        == 0
+    )
+    assert _optimum_cell(row) == "≥ 41"
+    assert _optimum_cell({**row, "single_arm_actions_grasp_room": 42}) == "42"
+    assert _optimum_cell({**row, "single_arm_actions_grasp_room_bound": None}) == "–"

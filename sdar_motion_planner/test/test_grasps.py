@@ -83,7 +83,7 @@ def test_a_grasp_sets_blocked_directions_are_the_grasps_fingers_clear_refuses(ce
     """SDAR-M asks once per neighbour for a whole grasp set: the same answer per grasp."""
     rng = np.random.default_rng(4)
     objects = {k: ObjectSpec(k, OBJECTS[k % 3].shape, OBJECTS[k % 3].size) for k in range(12)}
-    refused = 0
+    refused = total = 0
     for trial in range(20):
         poses = {
             k: Pose2(*rng.uniform(-0.12, 0.12, 2), float(rng.uniform(-np.pi, np.pi)))
@@ -97,6 +97,7 @@ def test_a_grasp_sets_blocked_directions_are_the_grasps_fingers_clear_refuses(ce
             clear = fingers_clear(cell, g, spec, pose, objects=objects, neighbours=poses)
             assert clear == (not mask & direction_bit(cell, spec, g))
             refused += not clear
+            total += 1
         # Asked about some directions only, it stops once they are all blocked: those
         # bits are still exact.
         wanted = direction_bit(cell, spec, grasps[0])
@@ -104,4 +105,4 @@ def test_a_grasp_sets_blocked_directions_are_the_grasps_fingers_clear_refuses(ce
             cell, spec, pose, objects=objects, neighbours=poses, wanted=wanted
         )
         assert part & wanted == mask & wanted
-    assert refused  # the tables are cluttered enough to block some grasps
+    assert 0 < refused < total  # cluttered enough to block some grasps, not all

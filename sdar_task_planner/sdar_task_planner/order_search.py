@@ -270,13 +270,13 @@ def single_arm_search(
 ) -> tuple[int | None, int | None]:
     """:func:`single_arm_reference` and the fewest actions A* proved necessary.
 
-    The second is the optimum when the first is found, else the smallest ``g + h`` A*
-    left on its frontier (no order has fewer actions: a plan within 10 % of it is within
-    10 % of the optimum); None when no order exists at all.
+    The second is the optimum when the first is found, else the largest of A*'s frontier
+    minima of ``g + h`` (:class:`_Search`: no order has fewer actions, so a plan within
+    10 % of it is within 10 % of the optimum); both None when no order exists at all.
     """
     model = OrderModel(room, objects, start, goal, done=done, footprint=footprint, swaps=swaps)
     result = _astar(model, budget, 1.0, model.start)
-    optimum = len(result.found) if result.found is not None else None
     if result.exhausted:
         return None, None
+    optimum = len(result.found) if result.found is not None else None
     return optimum, int(result.lower) if result.lower is not None else None

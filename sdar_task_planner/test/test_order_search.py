@@ -177,6 +177,7 @@ def test_a_search_out_of_budget_still_proves_how_many_actions_are_needed(room, c
         )
         assert found is None and previous <= least <= optimum
         previous = least
+    assert least > estimate  # the search proved more than its first estimate
 
 
 def _boxed_three_cycle(gap: float):
