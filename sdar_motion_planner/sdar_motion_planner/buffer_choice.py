@@ -12,7 +12,7 @@ from sdar_task_planner.grasp_constraints import buffer_interference
 from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.sdar_t import SubTask
 
-from .grasps import blocked_directions, direction_bit, grasp_room
+from .grasps import blocked_directions, grasp_room
 from .scene_state import PlannerState
 
 
@@ -57,9 +57,7 @@ class BufferChoice(PlannerState):
         """
         spec = self.objects[oid]
         at_goals = {j: p for j, p in goal.items() if j != oid}
-        bits = 0
-        for g in self._grasps[oid]:
-            bits |= direction_bit(self.cell, spec, g)
+        bits = self._grasp_directions[oid]
         blocked = blocked_directions(
             self.cell, spec, goal[oid], objects=self.objects, neighbours=at_goals, wanted=bits
         )

@@ -18,7 +18,7 @@ from sdar_task_planner.sdar_t import ARMS, ArmAction, SubTask
 
 from .arm_ik import arm_ik
 from .buffer_choice import BufferChoice
-from .grasps import blocked_directions, direction_bit
+from .grasps import blocked_directions
 from .motion_types import ArmOption, Idle, PassReason, Stage
 
 # Unfinished objects up to which an order's candidate whose buffers all break the order
@@ -62,10 +62,7 @@ class OptionSelection(BufferChoice):
         spec = self.objects[oid]
         start = current[oid]
         neighbours = {j: p for j, p in current.items() if j != oid}
-        bits = [direction_bit(self.cell, spec, g) for g in self._grasps[oid]]
-        wanted = 0
-        for b in bits:
-            wanted |= b
+        bits, wanted = self._grasp_bits[oid], self._grasp_directions[oid]
         at_start = blocked_directions(
             self.cell, spec, start, objects=self.objects, neighbours=neighbours, wanted=wanted
         )

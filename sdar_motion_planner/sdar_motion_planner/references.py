@@ -1,6 +1,6 @@
 """A table's grasp-room references for ``sdar bench``: the fewest actions of one and two arms.
 
-The single-arm optimum with grasp room (:func:`grasp_room_reference`) is the action
+The single-arm optimum with grasp room (:func:`grasp_room_search`) is the action
 reference of a plan on a packed table (the footprint-only ``n + |MFVS|`` understates it
 there); the two-arm one bounds a plan's steps (a step moves at most two objects). Where
 A* does not finish, what it proved at least (:func:`grasp_room_search`) still bounds the
@@ -19,24 +19,14 @@ from typing import Any, NamedTuple
 REFERENCE_BUDGET = 100_000
 
 
-def grasp_room_reference(
-    instance: Any, cell: Any, *, swaps: bool = False, budget: int | None = None
-) -> int | None:
-    """The single-arm optimum with grasp room, None if not proven in the search budget.
-
-    ``swaps``: the fewest actions of two arms (2-cycles swapped) instead; ``budget``: A*
-    nodes (default :data:`REFERENCE_BUDGET` up to 20 objects, 5 000 above). See
-    :func:`sdar_task_planner.order_search.single_arm_reference`.
-    """
-    return grasp_room_search(instance, cell, swaps=swaps, budget=budget)[0]
-
-
 def grasp_room_search(
     instance: Any, cell: Any, *, swaps: bool = False, budget: int | None = None
 ) -> tuple[int | None, int | None]:
-    """:func:`grasp_room_reference` and the fewest actions its A* proved necessary.
+    """A table's fewest actions with grasp room, and the fewest its A* proved necessary.
 
-    See :func:`sdar_task_planner.order_search.single_arm_search`.
+    One arm alone (``swaps``: two, 2-cycles swapped); ``budget``: A* nodes (default
+    :data:`REFERENCE_BUDGET` up to 20 objects, 5 000 above). The first is None when not
+    proven within the budget. See :func:`sdar_task_planner.order_search.single_arm_search`.
     """
     if budget is None:
         budget = REFERENCE_BUDGET if len(instance.objects) <= 20 else 5000

@@ -49,6 +49,8 @@ class PlannerState:
     openings: dict[str, float]
     _finger_room: float
     _grasps: dict[int, list[Grasp]]
+    _grasp_bits: dict[int, list[int]]
+    _grasp_directions: dict[int, int]
     order: OrderState | None = None
     keeping: frozenset[tuple[tuple[int, bool], ...]] = frozenset()
     buffers: dict[tuple, tuple[list[Pose2], list[Pose2] | None]]

@@ -18,7 +18,9 @@ live in :mod:`.motion_types` and are re-exported here.
 
 from __future__ import annotations
 
+import functools
 import logging
+import operator
 import time
 from collections.abc import Mapping
 
@@ -31,7 +33,7 @@ from sdar_task_planner.sdar_t import ARMS, SubTask, TaskPlan
 
 from .collision import CollisionScene
 from .fallbacks import Fallbacks
-from .grasps import finger_extent, sample_grasps
+from .grasps import direction_bit, finger_extent, sample_grasps
 from .motion_types import (
     ArmOption,
     GripperEvent,
@@ -93,6 +95,14 @@ class MotionPlanner(Fallbacks, PhasePlanning):
                 cylinder_yaws=self.options.cylinder_yaws,
             )
             for oid, spec in objects.items()
+        }
+        # Each grasp's closing direction as a bit of the grasp-room masks, and their OR.
+        self._grasp_bits = {
+            oid: [direction_bit(cell, objects[oid], g) for g in grasps]
+            for oid, grasps in self._grasps.items()
+        }
+        self._grasp_directions = {
+            oid: functools.reduce(operator.or_, bits, 0) for oid, bits in self._grasp_bits.items()
         }
         self.buffers = {}
         # Finger opening [m] each gripper was last left at (fully open at start-up).

@@ -230,33 +230,6 @@ def _unwind(parent, loc) -> list[OrderMove]:
     return out
 
 
-def single_arm_reference(
-    room: GraspRoom,
-    objects: Mapping[int, ObjectSpec],
-    start: Mapping[int, Pose2],
-    goal: Mapping[int, Pose2],
-    *,
-    done: Iterable[int],
-    footprint: Mapping[int, Iterable[int]],
-    budget: int = 5000,
-    swaps: bool = False,
-) -> int | None:
-    """Fewest actions of one arm alone with grasp room (``swaps``: of two arms).
-
-    The reference the footprint-only optimum (``n + |MFVS|``) understates on packed
-    tables: there an object can need a buffer because of its neighbours' fingers' room,
-    not its footprint. Exact in this module's model (buffers in free space, A* with an
-    admissible heuristic); None when A* did not finish within ``budget`` nodes (an upper
-    bound from a weighted search would flatter a plan compared with it). With ``swaps``
-    two-cycles may also be one dual-arm swap (two arms do nothing else a single arm
-    could not in this model): a lower bound on a dual-arm plan's actions, and half of it
-    on its steps (a step moves at most two objects).
-    """
-    return single_arm_search(
-        room, objects, start, goal, done=done, footprint=footprint, budget=budget, swaps=swaps
-    )[0]
-
-
 def single_arm_search(
     room: GraspRoom,
     objects: Mapping[int, ObjectSpec],
@@ -268,11 +241,19 @@ def single_arm_search(
     budget: int = 5000,
     swaps: bool = False,
 ) -> tuple[int | None, int | None]:
-    """:func:`single_arm_reference` and the fewest actions A* proved necessary.
+    """Fewest actions of one arm alone with grasp room (``swaps``: of two arms), and a bound.
 
-    The second is the optimum when the first is found, else the largest of A*'s frontier
-    minima of ``g + h`` (:class:`_Search`: no order has fewer actions, so a plan within
-    10 % of it is within 10 % of the optimum); both None when no order exists at all.
+    The reference the footprint-only optimum (``n + |MFVS|``) understates on packed
+    tables: there an object can need a buffer because of its neighbours' fingers' room,
+    not its footprint. Exact in this module's model (buffers in free space, A* with an
+    admissible heuristic); None when A* did not finish within ``budget`` nodes (an upper
+    bound from a weighted search would flatter a plan compared with it). Second, the
+    fewest actions A* proved necessary: the optimum when found, else the largest of its
+    frontier minima of ``g + h`` (:class:`_Search`: no order has fewer actions, so a plan
+    within 10 % of it is within 10 % of the optimum). Both None when no order exists.
+    With ``swaps`` two-cycles may also be one dual-arm swap (two arms do nothing else a
+    single arm could not in this model): a lower bound on a dual-arm plan's actions, and
+    half of it on its steps (a step moves at most two objects).
     """
     model = OrderModel(room, objects, start, goal, done=done, footprint=footprint, swaps=swaps)
     result = _astar(model, budget, 1.0, model.start)

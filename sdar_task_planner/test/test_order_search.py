@@ -14,7 +14,6 @@ from sdar_task_planner.order_following import buffer_keeps_order
 from sdar_task_planner.order_model import GOAL, OrderModel, OrderMove, legal
 from sdar_task_planner.order_search import (
     search_order,
-    single_arm_reference,
     single_arm_search,
 )
 from sdar_task_planner.sdar_t import TaskPlannerOptions, dependency_graph, order_from_moves
@@ -60,8 +59,8 @@ def test_a_two_cycle_is_one_swap_without_buffer(room, cell):
     # The references: one arm needs a buffer (3 actions), two arms swap (2).
     graph = dependency_graph(objects, start, goal, TaskPlannerOptions(margin=0.01))
     ref = {"done": graph.done, "footprint": graph.successors}
-    assert single_arm_reference(room, objects, start, goal, **ref) == 3
-    assert single_arm_reference(room, objects, start, goal, **ref, swaps=True) == 2
+    assert single_arm_search(room, objects, start, goal, **ref)[0] == 3
+    assert single_arm_search(room, objects, start, goal, **ref, swaps=True)[0] == 2
     opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
     res = plan_task_only(Instance("swap", "S", objects, start, goal), cell.tabletop, options=opts)
     assert res.success and res.actions == 2 and res.buffer_moves == 0
@@ -147,9 +146,9 @@ def test_packed_tables_need_no_more_actions_than_one_arm_with_grasp_room(room, c
     inst = generate(category, n, 0, cell.tabletop, packed, room=room)
     opts = TaskPlannerOptions(margin=cell.tabletop.clearance, grasp_room=room)
     graph = dependency_graph(inst.objects, inst.start, inst.goal, opts)
-    reference = single_arm_reference(
+    reference = single_arm_search(
         room, inst.objects, inst.start, inst.goal, done=graph.done, footprint=graph.successors
-    )
+    )[0]
     assert reference is not None and reference > compute_bounds(graph).single_arm_actions
     res = plan_task_only(inst, cell.tabletop, options=opts, rng=np.random.default_rng(0))
     assert res.success, res.message
