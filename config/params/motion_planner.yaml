@@ -4,8 +4,9 @@ motion_planner:
     cell_file: ""
     approach_angles: [0.0, 0.3, 0.6]
     buffer_candidates: 6
-    ompl_timeout: 1.0
+    ompl_checks: 30000
+    ompl_timeout: 10.0
     collision_margin: 0.003
-    together_budget: 1.5
+    together_tries: 6
     blend: true
     gripper_settle: 0.3

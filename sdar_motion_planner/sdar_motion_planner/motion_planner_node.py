@@ -57,7 +57,22 @@ SPECS: tuple[Spec, ...] = (
         high=1.2,
     ),
     Spec("buffer_candidates", 6, "Buffer poses sampled per buffered object.", low=1, high=100),
-    Spec("ompl_timeout", 1.0, "OMPL time budget per query [s].", positive=True, high=600.0),
+    Spec(
+        "ompl_checks",
+        30000,
+        "State-validity checks per OMPL query at most (the search's budget: a count, so "
+        "that plans do not depend on the machine's speed or load).",
+        low=1,
+        high=100_000_000,
+    ),
+    Spec(
+        "ompl_timeout",
+        10.0,
+        "Wall-time guard per OMPL query [s] (reached before ompl_checks only on a much "
+        "slower machine).",
+        positive=True,
+        high=600.0,
+    ),
     Spec(
         "collision_margin",
         0.003,
@@ -66,12 +81,13 @@ SPECS: tuple[Spec, ...] = (
         high=0.1,
     ),
     Spec(
-        "together_budget",
-        1.5,
-        "Time [s] into a step after which no further candidate is tried for synchronous "
-        "motion before the fallbacks.",
-        low=0.0,
-        high=600.0,
+        "together_tries",
+        6,
+        "Candidates a step selects for synchronous motion before the fallbacks, once one "
+        "has given pairs to plan (a count, not a time: plans do not depend on the "
+        "machine's load).",
+        low=1,
+        high=1000,
     ),
     Spec(
         "blend",
@@ -136,10 +152,10 @@ class MotionPlannerNode(Node):
             approach_angles=tuple(float(a) for a in v["approach_angles"]),
             buffer_candidates=v["buffer_candidates"],
             collision_margin=v["collision_margin"],
-            together_budget=v["together_budget"],
+            together_tries=v["together_tries"],
             blend=v["blend"],
             gripper_settle=v["gripper_settle"],
-            path=PathOptions(resolution=0.01, timeout=v["ompl_timeout"]),
+            path=PathOptions(resolution=0.01, checks=v["ompl_checks"], timeout=v["ompl_timeout"]),
         )
 
     def _apply_parameters(self, changes: Mapping[str, Any]) -> str | None:

@@ -80,8 +80,11 @@ class MotionOptions:
         collision_margin: clearance [m] every planned state keeps (the checker's is 0).
         dt: trajectory sample period [s].
         allow_fallbacks: use ARMUNTANGLE and sequential mode.
-        together_budget: time [s] into a step after which no further candidate is tried
-            for synchronous motion before the fallbacks (the first one always is).
+        together_tries: candidates a step selects for synchronous motion before the
+            fallbacks, once one has given pairs to plan (the first always is). A count,
+            not a time: a plan does not depend on the machine's speed or load (the 1.5 s
+            it replaced chose differently on a loaded machine: 53, 55 or 57 actions on
+            the same 40-object table).
         straight_tolerance: how far [m] a direct leg's TCP may stray from the straight
             line between its ends (vertical descents beside objects).
         blend: let the arms flow through the waypoints between two gripper actions
@@ -97,7 +100,7 @@ class MotionOptions:
     collision_margin: float = 0.003
     dt: float = 0.01
     allow_fallbacks: bool = True
-    together_budget: float = 1.5
+    together_tries: int = 6
     straight_tolerance: float = 0.0005
     blend: bool = True
     path: PathOptions = field(default_factory=lambda: PathOptions(resolution=0.01))

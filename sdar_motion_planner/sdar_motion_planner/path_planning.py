@@ -36,13 +36,19 @@ class PathOptions:
         resolution: largest joint step [rad] between checked states on a segment.
         search_resolution: coarser step [rad] OMPL uses while searching; its path is then
             re-checked at ``resolution`` (and searched again at that step if it fails).
-        timeout: OMPL time budget per query [s].
+        checks: state-validity checks per OMPL query at most: the search's budget. A
+            count, not a time, so that a query's answer (and the plan) does not depend on
+            the machine's speed or load; about 1 s of RRTConnect on the real cell here
+            (~35 µs per check).
+        timeout: wall-time cap per query [s], a guard only (reached before ``checks`` on
+            a machine over ten times slower than this one).
         simplify: shortcut and reduce vertices of OMPL paths.
     """
 
     resolution: float = 0.02
     search_resolution: float = 0.03
-    timeout: float = 1.0
+    checks: int = 30_000
+    timeout: float = 10.0
     simplify: bool = True
 
 
@@ -127,8 +133,10 @@ def _ompl_path(
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     buf = np.empty(n)
+    checked = [0]
 
     def valid(state) -> bool:
+        checked[0] += 1
         for i in range(n):
             buf[i] = state[i]
         return not scene.in_collision(buf)
@@ -141,7 +149,19 @@ def _ompl_path(
         s[i], g[i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(s, g)
     setup.setPlanner(og.RRTConnect(si))
-    if not setup.solve(options.timeout) or not setup.haveExactSolutionPath():
+    budget = ob.plannerOrTerminationCondition(
+        ob.PlannerTerminationCondition(lambda: checked[0] >= options.checks),
+        ob.timedPlannerTerminationCondition(options.timeout),
+    )
+    if not setup.solve(budget) or not setup.haveExactSolutionPath():
+        if options.timeout and checked[0] < options.checks:
+            _log.warning(
+                "OMPL query stopped by its %.1f s guard after %d of %d checks: this "
+                "answer depends on the machine's speed",
+                options.timeout,
+                checked[0],
+                options.checks,
+            )
         return None
     path = setup.getSolutionPath()
     if options.simplify:

@@ -116,7 +116,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         First the candidates that keep the searched order's action count
         (``task_plan.keeping``): their pairs synchronously (ARMUNTANGLE allowed), then
         one arm after the other, then their single objects — a step more costs no
-        action. Then the rest: synchronous over every one within ``together_budget``,
+        action. Then the rest: synchronous over the first ``together_tries`` in all,
         and only then the fallbacks (sequential pairs, swaps placed one arm after the
         other, single-object steps) — they cost execution time, another candidate often
         does not.
@@ -183,14 +183,16 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         tried: dict[int, list[dict[str, ArmOption]]] = {}  # pass-1 pairs that did not plan
         passed: dict[int, PassReason] = {}  # why each candidate failed first
         attempts = self._attempts(task_plan, current, goal)
+        together_tries = 0  # candidates selected for synchronous motion so far
         for index, candidate, sequential in attempts:
-            late = time.perf_counter() - t_all > self.options.together_budget
+            late = together_tries >= self.options.together_tries
             if not sequential and tried and fallbacks and late:
                 continue  # on to the fallbacks: the others get all modes there
             if sequential and index in tried:
                 pairs, modes = tried[index], (Mode.SEQUENTIAL,)
             else:
                 t0 = time.perf_counter()
+                together_tries += not sequential
                 pairs, code, why = self._select(
                     candidate, current, goal, q_start, allow_sequential=sequential
                 )

@@ -1,0 +1,54 @@
+"""A plan is the same whatever the machine's speed or load.
+
+SDAR-M's budgets are counts (OMPL's state checks per query, the candidates a step tries
+synchronously), not times: a plan must not change when the clock runs fast. Each run is
+its own process (OMPL's seed is process-wide), one of them with a clock that jumps 10 s
+at every reading, as on a machine thousands of times slower. With the 1.5 s wall-clock
+budget SDAR-M had before, this table's plan changed under that clock (and, at times,
+from one ordinary run to the next).
+"""
+
+import json
+import subprocess
+import sys
+
+_RUN = """
+import json, sys, time
+if sys.argv[1] == "slow":
+    real, calls = time.perf_counter, [0]
+    def slow():
+        calls[0] += 1
+        return real() + 10.0 * calls[0]
+    time.perf_counter = time.monotonic = slow
+from sdar_description.cell import load_cell
+from sdar_motion_planner.evaluation import case_instance, suite_cases
+from sdar_motion_planner.tamp import plan_instance
+cell = load_cell(sys.argv[2])
+case = next(c for c in suite_cases("dense") if c.name == "R8-s0-dense")
+result = plan_instance(case_instance(case, cell), cell)
+steps = [s.to_dict() for s in result.steps]
+for step in steps:
+    for key in [k for k in step if k.endswith("_time_s")]:
+        del step[key]  # plan_time_s, ik_time_s, motion_time_s: the clock's
+print(json.dumps({"status": result.status, "steps": steps}, default=str))
+"""
+
+
+def _plan(clock: str, cell_file: str) -> dict:
+    done = subprocess.run(
+        [sys.executable, "-c", _RUN, clock, cell_file],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_plan_does_not_depend_on_the_clock(cell_file):
+    real, slow = _plan("real", cell_file), _plan("slow", cell_file)
+    assert real["status"] == slow["status"] == "SUCCEEDED"
+    assert len(real["steps"]) == len(slow["steps"]) == 6
+    # Moves, modes, trajectories and gripper events alike.
+    assert real["steps"] == slow["steps"]
