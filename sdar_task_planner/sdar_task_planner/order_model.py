@@ -120,6 +120,7 @@ class OrderModel:
     def _forget(self) -> None:
         """Drop what is derived from the masks (built on first use; :meth:`placed` changes them)."""
         self._per_grasp: list[tuple[list[tuple[int, int]], list[tuple[int, int]]]] | None = None
+        self._dependents: list[int] | None = None
         self._harm_masks: list[tuple[int, int, int]] | None = None
         self._by_goals: list[tuple[list[tuple[int, int]], ...]] | None = None
         self._by_goals_any: list[int] = []
@@ -338,26 +339,48 @@ class OrderModel:
         if hit is not None:
             return hit  # type: ignore[return-value]
         per_grasp = self._grasp_blockers()
+        dependents = self._cur_dependents()
         cur, goal, _ = _sets(loc)
-        left = [k for k, v in enumerate(loc) if v != GOAL]
-        changed = True
-        while changed and left:
-            changed = False
-            still = []
-            for k in left:
-                if self.block_mask[k] & cur:
-                    still.append(k)
-                    continue
-                for by_cur, by_goal in per_grasp[k][loc[k] == BUF]:
-                    if not (by_cur & cur or by_goal & goal):
-                        break
-                else:
-                    still.append(k)
-                    continue
-                cur &= ~(1 << k)
-                changed = True
-            left = still
-        memo[loc] = out = len(left)
+        # The closure of a monotone rule (an object that reaches its goal only frees its
+        # current pose), so any order of checks ends with the same objects left: a
+        # worklist re-checks only those whose rule mentions a pose that was freed.
+        left = queue = ((1 << len(loc)) - 1) & ~goal
+        while queue:
+            k = (queue & -queue).bit_length() - 1
+            queue &= queue - 1
+            if self.block_mask[k] & cur:
+                continue
+            for by_cur, by_goal in per_grasp[k][loc[k] == BUF]:
+                if not (by_cur & cur or by_goal & goal):
+                    break
+            else:
+                continue
+            bit = 1 << k
+            left &= ~bit
+            if cur & bit:
+                cur &= ~bit
+                queue |= dependents[k] & left
+        memo[loc] = out = left.bit_count()
+        return out
+
+    def _cur_dependents(self) -> list[int]:
+        """Per object k: bitmask of the objects whose goal moves k at its current pose blocks.
+
+        Those whose goal footprint k's current footprint overlaps, and those with a grasp k
+        there blocks (:meth:`unreached` re-checks them when k leaves).
+        """
+        if self._dependents is not None:
+            return self._dependents
+        out = [0] * len(self.ids)
+        for j, (from_cur, from_buf) in enumerate(self._grasp_blockers()):
+            mentioned = self.block_mask[j]
+            for by_cur, _ in (*from_cur, *from_buf):
+                mentioned |= by_cur
+            while mentioned:
+                k = (mentioned & -mentioned).bit_length() - 1
+                mentioned &= mentioned - 1
+                out[k] |= 1 << j
+        self._dependents = out
         return out
 
     def regrasps(self, loc: tuple[int, ...]) -> int:
@@ -433,22 +456,38 @@ class OrderModel:
         at_goal = self.free(k, GOAL, place)
         return at_goal & self.free(k, pick[k], pick) if pick[k] != GOAL else at_goal
 
+    def goal_move_grasps(self, k: int, loc: tuple[int, ...], cur: int) -> int:
+        """``to_goal_grasps(k, loc, moved(loc, k, BUF))``, without building that state.
+
+        ``cur``: the objects at their current poses in ``loc`` (:func:`_sets`). k's own
+        place is in no mask of k (an object does not block itself), so lifting k changes
+        only the footprint test.
+        """
+        if self.block_mask[k] & cur & ~(1 << k):
+            return 0
+        at_goal = self.free(k, GOAL, loc)
+        return at_goal & self.free(k, loc[k], loc) if at_goal and loc[k] != GOAL else at_goal
+
     def harms(self, k: int, cur: int, goal: int, buf: int) -> bool:
         """True when k at its goal blocks a grasp another object still needs.
 
         A grasp where an object lies matters while it lies there; a goal grasp matters
         until the object is at its goal. The state as bitmasks (:func:`_sets`).
         """
+        at_cur, at_goal, at_buf = self._harm_table()[k]
+        return bool(at_cur & cur or at_goal & ~goal or at_buf & buf)
+
+    def _harm_table(self) -> list[tuple[int, int, int]]:
+        """Per object: who it blocks at its goal, by where they are (bitmasks, CUR/GOAL/BUF)."""
         if self._harm_masks is None:
             masks = []
             for pairs in self.blocks_at_goal:
                 by = [0, 0, 0]
                 for m, where in pairs:
                     by[where] |= 1 << m
-                masks.append(tuple(by))
+                masks.append((by[0], by[1], by[2]))
             self._harm_masks = masks
-        at_cur, at_goal, at_buf = self._harm_masks[k]
-        return bool(at_cur & cur or at_goal & ~goal or at_buf & buf)
+        return self._harm_masks
 
     def placed(
         self, room: GraspRoom, objects: Mapping[int, ObjectSpec], oid: int, pose: Pose2
@@ -510,7 +549,7 @@ class OrderModel:
         out = []
         sets = _sets(loc)
         for k, here in enumerate(loc):
-            if here != GOAL and self.to_goal_grasps(k, loc, moved(loc, k, BUF)):
+            if here != GOAL and self.goal_move_grasps(k, loc, sets[0]):
                 out.append((OrderMove(self.ids[k], False), moved(loc, k, GOAL)))
             if here == CUR and self.free(k, CUR, loc):
                 out.append((OrderMove(self.ids[k], True), moved(loc, k, BUF)))
@@ -534,15 +573,17 @@ class OrderModel:
         origin = loc
         applied: list[OrderMove] = []
         cur, goal, buf = _sets(loc)
+        harm = self._harm_table()
         changed = True
         while changed:
             changed = False
             for k, here in enumerate(loc):
-                if (
-                    here != GOAL
-                    and not self.harms(k, cur, goal, buf)
-                    and self.to_goal_grasps(k, loc, moved(loc, k, BUF))
-                ):
+                if here == GOAL:
+                    continue
+                at_cur, at_goal, at_buf = harm[k]  # harms(), inline: the hottest loop
+                if at_cur & cur or at_goal & ~goal or at_buf & buf:
+                    continue
+                if self.goal_move_grasps(k, loc, cur):
                     loc = moved(loc, k, GOAL)
                     bit = 1 << k
                     cur, goal, buf = cur & ~bit, goal | bit, buf & ~bit
