@@ -66,6 +66,10 @@ CASES = [
      ["'cell_file' = '/nonexistent/cell.yaml'"]),
     ("motion-planner-zero-ompl-timeout", MOTION, {"ompl_timeout": 0.0},
      ["'ompl_timeout' = 0.0", "> 0"]),
+    ("motion-planner-zero-ompl-checks", MOTION, {"ompl_checks": 0},
+     ["'ompl_checks' = 0", ">= 1"]),
+    ("motion-planner-zero-together-tries", MOTION, {"together_tries": 0},
+     ["'together_tries' = 0", ">= 1"]),
     ("motion-planner-negative-margin", MOTION, {"collision_margin": -0.01},
      ["'collision_margin' = -0.01"]),
 ]  # fmt: skip
