@@ -51,6 +51,13 @@ class PathOptions:
     timeout: float = 10.0
     simplify: bool = True
 
+    def __post_init__(self) -> None:
+        if self.checks < 1 or not self.timeout > 0:
+            raise ValueError(
+                f"PathOptions: checks must be >= 1 and timeout > 0 s, got checks="
+                f"{self.checks}, timeout={self.timeout}"
+            )
+
 
 def densify(
     samples: npt.ArrayLike, resolution: float = TRAJECTORY_CHECK_RESOLUTION
@@ -107,7 +114,7 @@ def plan_path(
     ):
         path = _ompl_path(scene, start, goal, lower, upper, options, step)
         if path is None:
-            return None  # the search itself failed within its time budget
+            return None  # the search itself found none within its budget of checks
         if polyline_free(scene, path, options.resolution):
             return path
         _log.debug("OMPL path at %.3f rad failed the dense re-check", step)
@@ -154,7 +161,7 @@ def _ompl_path(
         ob.timedPlannerTerminationCondition(options.timeout),
     )
     if not setup.solve(budget) or not setup.haveExactSolutionPath():
-        if options.timeout and checked[0] < options.checks:
+        if checked[0] < options.checks:
             _log.warning(
                 "OMPL query stopped by its %.1f s guard after %d of %d checks: this "
                 "answer depends on the machine's speed",

@@ -43,6 +43,8 @@ def _plan(clock: str, cell_file: str) -> dict:
         check=False,
     )
     assert done.returncode == 0, done.stderr
+    # OMPL's wall-time guard (10 s a query) is the one clock left; it must not decide here.
+    assert "guard" not in done.stderr, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 

@@ -1,6 +1,7 @@
 """OMPL paths in the 12-DoF space: what the planner lets through is free at the checker's step."""
 
 import numpy as np
+import pytest
 from sdar_motion_planner.collision import CollisionScene
 from sdar_motion_planner.path_planning import PathOptions, densify, plan_path
 from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
@@ -24,7 +25,7 @@ def test_an_ompl_path_around_the_objects_is_free_at_the_checkers_resolution(cell
     for a, b in zip(ends[0::2], ends[1::2], strict=False):
         if not scene.in_collision_batch(densify(np.stack([a, b]))).any():
             continue  # the straight segment: OMPL is not asked
-        path = plan_path(scene, a, b, lower=lo, upper=hi, options=PathOptions(timeout=2.0))
+        path = plan_path(scene, a, b, lower=lo, upper=hi, options=PathOptions())
         if path is None:
             continue
         planned += 1
@@ -35,6 +36,42 @@ def test_an_ompl_path_around_the_objects_is_free_at_the_checkers_resolution(cell
         if planned == 3:
             break
     assert planned == 3
+
+
+def test_an_ompl_query_stops_after_its_budget_of_checks(cell, monkeypatch):
+    """The search's budget is a count of state checks, not a time (a plan must not depend
+    on the machine's speed): a query with no answer stops after about that many checks,
+    whatever the wall-time guard allows."""
+    scene = _scene(cell)
+    lo, hi = cell.planning_bounds()
+    a = np.concatenate([cell.home, cell.home])
+    b = a.copy()
+    b[0] += 1.0  # the left shoulder pan turned by 1 rad
+    assert not scene.in_collision_batch(densify(np.stack([a, b]))).any()
+    # A wall across the whole joint space halfway between them: no path exists.
+    wall = (a[0] + b[0]) / 2
+    batch, single, calls = scene.in_collision_batch, scene.in_collision, [0]
+
+    def walled(q):
+        calls[0] += 1
+        return abs(q[0] - wall) < 0.1 or single(q)
+
+    monkeypatch.setattr(scene, "in_collision", walled)
+    monkeypatch.setattr(
+        scene, "in_collision_batch", lambda qs: (np.abs(qs[:, 0] - wall) < 0.1) | batch(qs)
+    )
+    counts = {}
+    for checks in (40, 4000):
+        calls[0] = 0
+        options = PathOptions(checks=checks, timeout=600.0, simplify=False)
+        assert plan_path(scene, a, b, lower=lo, upper=hi, options=options) is None
+        counts[checks] = calls[0]
+    # Each search stops at the first iteration past its budget (an iteration checks one
+    # extension of each tree, a few hundred states at most).
+    assert 40 <= counts[40] < 1000
+    assert 4000 <= counts[4000] < 5000
+    with pytest.raises(ValueError, match="checks must be >= 1"):
+        PathOptions(checks=0)
 
 
 def test_densify_keeps_every_sample_and_adds_states_at_most_resolution_apart():

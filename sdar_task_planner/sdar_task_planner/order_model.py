@@ -25,7 +25,9 @@ a session (dual-arm steps, buffer poses, re-use) is :mod:`.order_following`.
 from __future__ import annotations
 
 import copy
+import functools
 import math
+import operator
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -108,7 +110,9 @@ class OrderModel:
         self.cyclic = self._on_cycles()
         self._packed: dict[int, int] = {}
         self._forget()
-        self.block_mask = [sum(1 << m for m in b) for b in self.block]
+        self.block_mask = [
+            functools.reduce(operator.or_, (1 << m for m in b), 0) for b in self.block
+        ]
         # Who each object at its goal blocks (for the "harmless move" and make-room tests).
         self.blocks_at_goal: list[list[tuple[int, int]]] = [[] for _ in range(n)]
         for k in range(n):
