@@ -481,7 +481,9 @@ def _ordered_candidates(
     keep: list[SubTask] = []
     change: list[SubTask] = []
     alone: list[SubTask] = []
-    for a, b, keeps in next_steps(model, loc, order):
+    # A twelfth of the order budget (500 nodes by default) for each re-search, here as below.
+    research_budget = options.order_budget // 12
+    for a, b, keeps in next_steps(model, loc, order, research_budget=research_budget):
         if b is None:
             alone += _order_step(a, b, succ, current, goal)
         else:
@@ -501,8 +503,7 @@ def _ordered_candidates(
     researched = 0
     for c in peeled:
         step = [(t.object_id, t.to_buffer) for t in (c.left, c.right) if t.object_id is not None]
-        # A twelfth of the budget (500 nodes by default) for each of three re-searches.
-        budget = options.order_budget // 12 if researched < 3 else 0
+        budget = research_budget if researched < 3 else 0  # three re-searches at most
         ok = keeps_count(model, loc, order, step)
         if not ok and budget:
             researched += 1
