@@ -673,6 +673,6 @@ def after_move(model: OrderModel, loc: tuple[int, ...], move: OrderMove) -> tupl
         if loc[i] == BUF or not model.free(i, loc[i], loc):
             return None
         return moved(loc, i, BUF)
-    if loc[i] == GOAL or not model.to_goal_grasps(i, loc, moved(loc, i, BUF)):
+    if loc[i] == GOAL or not model.goal_move_grasps(i, loc, _sets(loc)[0]):
         return None
     return moved(loc, i, GOAL)
