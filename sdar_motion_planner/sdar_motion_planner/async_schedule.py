@@ -13,8 +13,12 @@ is moved as early as its own previous chunk, the objects and the other arm allow
   :data:`DRIFT_TOLERANCE` behind the other, and when a gripper is later than that
   (:func:`.validate.check_delays`: the coordination the driver shim keeps).
 
-A step's chunks go at their earliest if feasible, else as early before the synchronous
-start as stays feasible (searched from it backwards). When none is, the step runs as
+Each chunk is first tried timed by its own arm's limits (:func:`.async_chunks.own_chunk_of`:
+the same path, but not slowed to the other arm's pace): both arms re-timed, then one; each
+at its earliest, else one arm delayed by :data:`SCAN_STEP` at a time behind the other.
+Else, and where that ends later, the chunks as planned go at their earliest if feasible,
+else as early before the synchronous start as stays feasible (searched from it
+backwards). When none is, the step runs as
 planned, synchronously, after both arms have finished: the current *block* ends there
 (both arms at rest, nothing held) and a new one begins. A block of several steps is a
 plan step of mode ``asynchronous``: one 12-DoF trajectory on the block's clock with
@@ -37,6 +41,7 @@ from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.geometry import footprint_distance
 from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
 
+from .async_chunks import DT, Chunk, chunk_of, own_chunk_of
 from .collision import CollisionScene
 from .validate import (
     ARMS,
@@ -49,9 +54,6 @@ from .validate import (
     shifted,
 )
 
-# Sample period of the asynchronous timelines [s] (the planner's trajectories are
-# sampled at 10 ms).
-DT = 0.01
 # Footprints closer than this [m] make two gripper events depend on each other: the
 # later one in the synchronous plan stays after the other arm has let go.
 RELATED_GAP = 0.03
@@ -62,87 +64,6 @@ SCAN_STEP = 0.25
 # header ``drift_tolerance_s``; the driver shim's async_timing_tolerance must not exceed
 # it).
 DRIFT_TOLERANCE = 0.1
-
-
-@dataclass(slots=True)
-class Chunk:
-    """One arm's part of one synchronous step, on the :data:`DT` grid from 0.
-
-    Attributes:
-        arm, step: whose and which step's.
-        q, qd, qdd: (n, 6) positions, velocities, accelerations.
-        events: its gripper events, ``t`` relative to the chunk's start.
-        moves: its moves in the step.
-        offset: samples from the step's start to the chunk's start.
-    """
-
-    arm: str
-    step: int
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    events: list[dict[str, Any]]
-    moves: list[dict[str, Any]]
-    offset: int
-
-    @property
-    def n(self) -> int:
-        """Number of samples."""
-        return len(self.q)
-
-
-def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
-    """``arm``'s chunk of a synchronous step; None when the arm neither moves nor acts."""
-    traj = step["trajectory"]
-    t = np.asarray(traj["t"], dtype=float)
-    k = 6 * ARMS.index(arm)
-    cols = slice(k, k + 6)
-    q = np.asarray(traj["q"], dtype=float)[:, cols]
-    qd = np.asarray(traj["qd"], dtype=float)[:, cols]
-    qdd = np.asarray(traj.get("qdd", np.zeros((len(t), 12))), dtype=float)[:, cols]
-    own = sorted(
-        (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
-    )
-    moving = np.flatnonzero(np.abs(qd).max(axis=1) > REST_SPEED)
-    if not len(moving) and not own:
-        return None
-    first = max(int(moving[0]) - 1, 0) if len(moving) else len(t) - 1
-    last = min(int(moving[-1]) + 1, len(t) - 1) if len(moving) else 0
-    # An open before the arm's first grasp only pre-shapes the fingers: it moves with the
-    # chunk's start. Any other event keeps its place inside the chunk.
-    first_close = next((e["t"] for e in own if e["action"] == "close"), math.inf)
-    fixed = [e["t"] for e in own if not (e["action"] == "open" and e["t"] < first_close)]
-    if fixed:
-        first = min(first, int(np.searchsorted(t, min(fixed) - 1e-9)))
-        if max(fixed) > t[last] - 1e-9:
-            last = len(t) - 1
-    last = max(last, first)
-    t0 = t[first]
-    n = math.ceil((t[last] - t0) / DT - 1e-9) + 1
-    grid = np.minimum(t0 + DT * np.arange(n), t[last])
-
-    def resample(values: np.ndarray, *, rest_end: bool) -> np.ndarray:
-        out = np.stack([np.interp(grid, t, values[:, j]) for j in range(6)], axis=1)
-        if rest_end:
-            out[0] = 0.0 if first == 0 or np.abs(qd[first]).max() <= REST_SPEED else out[0]
-            out[-1] = 0.0
-        return out
-
-    events = []
-    for e in own:
-        r = max(0.0, float(e["t"]) - t0)
-        events.append({**e, "t": round(math.ceil(r / DT - 1e-6) * DT, 6)})
-    moves = [dict(m) for m in step.get("moves", []) if m["arm"] == arm]
-    return Chunk(
-        arm,
-        int(step["index"]),
-        resample(q, rest_end=False),
-        resample(qd, rest_end=True),
-        resample(qdd, rest_end=True),
-        events,
-        moves,
-        round(t0 / DT),
-    )
 
 
 @dataclass(slots=True)
@@ -184,6 +105,11 @@ class _Block:
                 events += [{**e, "t": round(DT * s + e["t"], 6)} for e in c.events]
         events.sort(key=lambda e: (e["t"], ARMS.index(e["arm"])))
         return t, q, qd, qdd, events
+
+
+def _end(placed: list[tuple[int, Chunk]]) -> int:
+    """The sample at which the last of the placed chunks ends."""
+    return max(s + c.n for s, c in placed)
 
 
 class AsyncScheduler:
@@ -283,12 +209,22 @@ class AsyncScheduler:
         blocks: list[_Block] = []
         for step in steps:
             chunks = [c for arm in ARMS if (c := chunk_of(step, arm)) is not None]
-            placed = self._place(block, chunks) if block.chunks and chunks else None
-            if placed is None:  # the step as planned, after both arms have finished
+            mixes = self._own_mixes(step, chunks)
+            placed = None
+            if block.chunks and chunks:
+                placed, earliest = self._place_own(block, mixes)
+                if not earliest:  # the chunks as planned may still end sooner
+                    planned = self._place(block, chunks)
+                    if placed is None or (planned is not None and _end(planned) < _end(placed)):
+                        placed = planned
+            if placed is None:  # the step after both arms have finished
                 if block.steps:
                     blocks.append(block)
                     block = self._next_block(block)
-                placed = [(c.offset, c) for c in chunks]
+                placed = next(
+                    (p for m in mixes if self._feasible(block, p := [(c.offset, c) for c in m])),
+                    [(c.offset, c) for c in chunks],
+                )
                 if placed and not self._feasible(block, placed):
                     # Not robust to a late gripper on its own timelines (e.g. one arm
                     # acting while the other moves): the step stays synchronous, alone.
@@ -328,6 +264,53 @@ class AsyncScheduler:
             where="schedule", options=self.options, collisions=False,
         )  # fmt: skip
         return _Block(q[-1].copy(), state)
+
+    def _own_mixes(self, step: Mapping[str, Any], chunks: list[Chunk]) -> list[list[Chunk]]:
+        """The step's chunks with each arm timed alone (:func:`.async_chunks.own_chunk_of`).
+
+        Both arms re-timed first, then each one alone; none where neither is shorter.
+        """
+        own = {c.arm: o for c in chunks if (o := own_chunk_of(step, c.arm, self.cell))}
+        mixes = [[own.get(c.arm, c) for c in chunks]] if own else []
+        if len(own) == 2:
+            mixes += [[own[c.arm] if c.arm == arm else c for c in chunks] for arm in ARMS]
+        return mixes
+
+    def _place_own(
+        self, block: _Block, mixes: list[list[Chunk]]
+    ) -> tuple[list[tuple[int, Chunk]] | None, bool]:
+        """Starts for a mix of re-timed chunks in ``block`` (or None), and whether at earliest.
+
+        Each mix with every chunk at its earliest, the first feasible kept; else the mix
+        of both arms re-timed with one arm at its earliest and the other delayed by
+        :data:`SCAN_STEP` at a time (at most until the first has finished), the one that
+        ends first kept.
+        """
+        for mix in mixes:
+            trial = [(self._earliest(block, c, self._others(block, c)), c) for c in mix]
+            if self._feasible(block, trial):
+                return trial, True
+        if not mixes or len(mixes[0]) < 2:
+            return None, False
+        best, step = None, round(SCAN_STEP / DT)
+        for lead in (0, 1):
+            first, second = mixes[0][lead], mixes[0][1 - lead]
+            s0 = self._earliest(block, first, self._others(block, first))
+            s1 = self._earliest(block, second, self._others(block, second))
+            for s in range(max(s1, s0) + step, s0 + first.n + step, step):
+                trial = [(s0, first), (s, second)]
+                end = max(s0 + first.n, s + second.n)
+                if best is not None and end >= best[0]:
+                    break
+                if self._feasible(block, trial):
+                    best = (end, trial)
+                    break
+        return (None if best is None else best[1]), False
+
+    @staticmethod
+    def _others(block: _Block, chunk: Chunk) -> list[tuple[int, Chunk]]:
+        """The block's chunks of the other arm than ``chunk``'s."""
+        return [(s, o) for s, o in block.chunks if o.arm != chunk.arm]
 
     def _place(self, block: _Block, chunks: list[Chunk]) -> list[tuple[int, Chunk]] | None:
         """Start samples for this step's chunks inside ``block``, or None (synchronous).

@@ -1,0 +1,224 @@
+"""Each arm's part of a synchronous step (its *chunk*): as planned, or timed by its arm.
+
+:func:`chunk_of` cuts an arm's columns out of the step as they were planned. A
+synchronous step times both arms as one 12-DoF motion: each segment is
+phase-synchronised over all twelve joints, so the arm with less to do moves as slowly as
+the other. On its own timeline an arm need not: :func:`own_chunk_of` re-times its part
+along its own waypoints with Ruckig at its own six joints' limits, flowing through them
+as the step planner's motions do (:func:`.timing.via_velocities`), standing through each
+of its gripper actions as long as in the step and not waiting where it waited for the
+other arm. The waypoints are where the step's trajectory ends a segment: Ruckig ends
+every segment at zero acceleration, exactly at its waypoint.
+
+A re-timed chunk leaves the polyline between waypoints (the arm flows on its own curve)
+and meets the other arm at other times than planned: :mod:`.async_schedule` keeps it
+only where the whole block, checked at its actual times, stays collision-free.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sdar_description.cell import Cell
+
+from .timing import (
+    JointLimits,
+    SegmentTimer,
+    concatenate,
+    distinct_waypoints,
+    hold,
+    via_velocities,
+)
+from .validate import ARMS, REST_SPEED
+
+# Sample period of the asynchronous timelines [s] (the planner's trajectories are
+# sampled at 10 ms).
+DT = 0.01
+# Below this joint speed [rad/s] and acceleration [rad/s²] a sample of the step counts as
+# at rest, and as a segment end (the planner's segments end exactly there).
+_STILL = 1e-6
+
+
+def _segment_ends(qdd: np.ndarray) -> np.ndarray:
+    """Samples (of both arms' accelerations) that end a timed segment: at zero acceleration.
+
+    A run of zero-acceleration samples is a cruise at constant velocity inside one
+    segment: only its first and last sample are kept.
+    """
+    still = np.abs(qdd).max(axis=1) < _STILL
+    inner = np.zeros_like(still)
+    inner[1:-1] = still[:-2] & still[2:]
+    return np.flatnonzero(still & ~inner)
+
+
+def own_timing(
+    step: Mapping[str, Any], arm: str, cell: Cell, dt: float = DT
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]] | None:
+    """``arm``'s motion in ``step`` timed alone: (q, qd, qdd) on a ``dt`` grid, events.
+
+    The result runs from the step's start (the arm's first sample) to the arm's last
+    motion; gripper events keep their order and their hold, at times relative to the
+    start. None when the arm does not move in the step.
+    """
+    traj = step["trajectory"]
+    t = np.asarray(traj["t"], dtype=float)
+    k = 6 * ARMS.index(arm)
+    q = np.asarray(traj["q"], dtype=float)[:, k : k + 6]
+    qd = np.asarray(traj["qd"], dtype=float)[:, k : k + 6]
+    qdd_all = np.asarray(traj.get("qdd", np.zeros((len(t), 12))), dtype=float)
+    moving = np.abs(qd).max(axis=1) >= _STILL
+    if not moving.any():
+        return None
+    lim = cell.limits
+    limits = JointLimits(
+        np.asarray(lim.velocity, float),
+        np.asarray(lim.acceleration, float),
+        np.asarray(lim.jerk, float),
+    )
+    timer = SegmentTimer(limits, dt)
+    ends = set(_segment_ends(qdd_all).tolist())
+    events = sorted(
+        (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
+    )
+    # Alternating rests and motions. A rest keeps the arm's gripper events, and from the
+    # first of them on its length in the step (the gripper's travel and settling); a rest
+    # without an event of its own (waiting for the other arm) is left out.
+    parts, out_events, clock, i, n = [], [], 0.0, 0, len(t)
+    while i < n:
+        j = i
+        while j < n and moving[j] == moving[i]:
+            j += 1
+        if moving[i]:
+            a, b = max(i - 1, 0), min(j, n - 1)
+            w = distinct_waypoints(q[sorted({a, b} | {m for m in ends if a < m < b})])
+            if len(w) >= 2:
+                v = via_velocities(w, limits)
+                piece = concatenate(
+                    [timer.segment(w[m], v[m], w[m + 1], v[m + 1]) for m in range(len(w) - 1)]
+                )
+                parts.append(piece)
+                clock += piece.duration
+        else:
+            until = t[j - 1]
+            here = [e for e in events if t[i] - 1e-9 <= e["t"] <= until + 1e-9]
+            events = [e for e in events if e not in here]
+            if here:
+                first = float(here[0]["t"])
+                out_events += [{**e, "t": clock + float(e["t"]) - first} for e in here]
+                if j < n and until - first > 0.0:
+                    parts.append(hold(q[i], until - first, dt))
+                    clock += parts[-1].duration
+        i = j
+    if not parts:
+        return None
+    whole = concatenate(parts)
+    steps = max(1, math.ceil(whole.duration / dt - 1e-9))
+    grid = np.minimum(dt * np.arange(steps + 1), whole.duration)
+
+    def resample(values: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(grid, whole.t, values[:, c]) for c in range(6)], axis=1)
+
+    rq, rqd, rqdd = resample(whole.q), resample(whole.qd), resample(whole.qdd)
+    rqd[0] = rqd[-1] = 0.0
+    rqdd[0] = rqdd[-1] = 0.0
+    return rq, rqd, rqdd, out_events
+
+
+@dataclass(slots=True)
+class Chunk:
+    """One arm's part of one synchronous step, on the :data:`DT` grid from 0.
+
+    Attributes:
+        arm, step: whose and which step's.
+        q, qd, qdd: (n, 6) positions, velocities, accelerations.
+        events: its gripper events, ``t`` relative to the chunk's start.
+        moves: its moves in the step.
+        offset: samples from the step's start to the chunk's start.
+    """
+
+    arm: str
+    step: int
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    events: list[dict[str, Any]]
+    moves: list[dict[str, Any]]
+    offset: int
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.q)
+
+
+def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
+    """``arm``'s chunk of a synchronous step; None when the arm neither moves nor acts."""
+    traj = step["trajectory"]
+    t = np.asarray(traj["t"], dtype=float)
+    k = 6 * ARMS.index(arm)
+    cols = slice(k, k + 6)
+    q = np.asarray(traj["q"], dtype=float)[:, cols]
+    qd = np.asarray(traj["qd"], dtype=float)[:, cols]
+    qdd = np.asarray(traj.get("qdd", np.zeros((len(t), 12))), dtype=float)[:, cols]
+    own = sorted(
+        (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
+    )
+    moving = np.flatnonzero(np.abs(qd).max(axis=1) > REST_SPEED)
+    if not len(moving) and not own:
+        return None
+    first = max(int(moving[0]) - 1, 0) if len(moving) else len(t) - 1
+    last = min(int(moving[-1]) + 1, len(t) - 1) if len(moving) else 0
+    # An open before the arm's first grasp only pre-shapes the fingers: it moves with the
+    # chunk's start. Any other event keeps its place inside the chunk.
+    first_close = next((e["t"] for e in own if e["action"] == "close"), math.inf)
+    fixed = [e["t"] for e in own if not (e["action"] == "open" and e["t"] < first_close)]
+    if fixed:
+        first = min(first, int(np.searchsorted(t, min(fixed) - 1e-9)))
+        if max(fixed) > t[last] - 1e-9:
+            last = len(t) - 1
+    last = max(last, first)
+    t0 = t[first]
+    n = math.ceil((t[last] - t0) / DT - 1e-9) + 1
+    grid = np.minimum(t0 + DT * np.arange(n), t[last])
+
+    def resample(values: np.ndarray, *, rest_end: bool) -> np.ndarray:
+        out = np.stack([np.interp(grid, t, values[:, j]) for j in range(6)], axis=1)
+        if rest_end:
+            out[0] = 0.0 if first == 0 or np.abs(qd[first]).max() <= REST_SPEED else out[0]
+            out[-1] = 0.0
+        return out
+
+    events = []
+    for e in own:
+        r = max(0.0, float(e["t"]) - t0)
+        events.append({**e, "t": round(math.ceil(r / DT - 1e-6) * DT, 6)})
+    moves = [dict(m) for m in step.get("moves", []) if m["arm"] == arm]
+    return Chunk(
+        arm,
+        int(step["index"]),
+        resample(q, rest_end=False),
+        resample(qd, rest_end=True),
+        resample(qdd, rest_end=True),
+        events,
+        moves,
+        round(t0 / DT),
+    )
+
+
+def own_chunk_of(step: Mapping[str, Any], arm: str, cell: Cell) -> Chunk | None:
+    """``arm``'s chunk of a synchronous step timed by its own limits (:func:`own_timing`).
+
+    None when the arm does not move in the step, or when its own timing is not shorter
+    than the chunk as planned (``planned``).
+    """
+    planned = chunk_of(step, arm)
+    timed = own_timing(step, arm, cell) if planned is not None else None
+    if timed is None or len(timed[0]) >= planned.n:
+        return None
+    q, qd, qdd, events = timed
+    events = [{**e, "t": round(math.ceil(e["t"] / DT - 1e-6) * DT, 6)} for e in events]
+    return Chunk(arm, planned.step, q, qd, qdd, events, planned.moves, planned.offset)
