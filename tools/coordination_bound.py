@@ -8,9 +8,13 @@ than the checker's rest speed) plus, after each of its gripper events, the time 
 it moves again. Summed over the plans of a ``sdar bench`` output directory, against
 their makespans.
 
+With ``--own-timing`` each arm's part of each step counts as re-timed by its own limits
+(:func:`sdar_motion_planner.async_chunks.own_timing`, what the asynchronous scheduler
+tries first): the bound of any schedule of those motions.
+
 Usage (after ``sdar bench --suite paper --methods sdar --out DIR``)::
 
-    python tools/coordination_bound.py DIR/plans/*_sdar.json
+    python tools/coordination_bound.py DIR/plans/*_sdar.json [--own-timing]
 """
 
 from __future__ import annotations
@@ -19,13 +23,23 @@ import argparse
 import json
 
 import numpy as np
+from sdar_description.cell import load_cell
+from sdar_motion_planner.async_chunks import DT, own_timing
 from sdar_motion_planner.validate import ARMS, REST_SPEED
 
 
-def own_work(plan: dict) -> dict[str, float]:
-    """Each arm's motion time plus its own gripper dwells [s] over a plan's steps."""
+def own_work(plan: dict, cell=None) -> dict[str, float]:
+    """Each arm's motion time plus its own gripper dwells [s] over a plan's steps.
+
+    With a ``cell``, each arm's part of a step as timed by its own limits.
+    """
     busy = dict.fromkeys(ARMS, 0.0)
     for step in plan["steps"]:
+        if cell is not None:
+            for arm in ARMS:
+                timed = own_timing(step, arm, cell)
+                busy[arm] += 0.0 if timed is None else (len(timed[0]) - 1) * DT
+            continue
         t = np.asarray(step["trajectory"]["t"], dtype=float)
         qd = np.asarray(step["trajectory"]["qd"], dtype=float)
         dt = np.diff(t)
@@ -51,7 +65,12 @@ def main() -> None:
     """Print each plan's makespan and bound, then the totals."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plans", nargs="+", help="plan files (sdar-plan/1)")
+    parser.add_argument(
+        "--own-timing", action="store_true", help="each arm's part timed by its own limits"
+    )
+    parser.add_argument("--cell", default="config/cell.yaml", help="cell description")
     args = parser.parse_args()
+    cell = load_cell(args.cell) if args.own_timing else None
     makespan = bound = 0.0
     for path in args.plans:
         with open(path) as f:
@@ -59,7 +78,7 @@ def main() -> None:
         if not plan.get("success"):
             continue
         m = float(plan["metrics"]["makespan_s"])
-        b = max(own_work(plan).values())
+        b = max(own_work(plan, cell).values())
         print(f"{path}: makespan {m:.1f} s, busier arm's work {b:.1f} s ({_pct(b, m)})")
         makespan += m
         bound += b

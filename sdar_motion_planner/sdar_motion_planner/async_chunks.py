@@ -85,8 +85,9 @@ def own_timing(
         (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
     )
     # Alternating rests and motions. A rest keeps the arm's gripper events, and from the
-    # first of them on its length in the step (the gripper's travel and settling); a rest
-    # without an event of its own (waiting for the other arm) is left out.
+    # first of them on its length in the step (the gripper's travel and settling, also
+    # after the arm's last motion); a rest without an event of its own (waiting for the
+    # other arm) is left out.
     parts, out_events, clock, i, n = [], [], 0.0, 0, len(t)
     while i < n:
         j = i
@@ -109,7 +110,7 @@ def own_timing(
             if here:
                 first = float(here[0]["t"])
                 out_events += [{**e, "t": clock + float(e["t"]) - first} for e in here]
-                if j < n and until - first > 0.0:
+                if until - first > 0.0:
                     parts.append(hold(q[i], until - first, dt))
                     clock += parts[-1].duration
         i = j
