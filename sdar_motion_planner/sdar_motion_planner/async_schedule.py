@@ -15,7 +15,8 @@ is moved as early as its own previous chunk, the objects and the other arm allow
 
 Each chunk is first tried timed by its own arm's limits (:func:`.async_chunks.own_chunk_of`:
 the same path, but not slowed to the other arm's pace): both arms re-timed, then one; each
-at its earliest, else one arm delayed by :data:`SCAN_STEP` at a time behind the other.
+at its earliest, else one arm delayed by :data:`SCAN_STEP` at a time behind the other,
+else both after the block's end.
 Else, and where that ends later, the chunks as planned go at their earliest if feasible,
 else as early before the synchronous start as stays feasible (searched from it
 backwards). When none is, the step runs as
@@ -284,7 +285,8 @@ class AsyncScheduler:
         Each mix with every chunk at its earliest, the first feasible kept; else the mix
         of both arms re-timed with one arm at its earliest and the other delayed by
         :data:`SCAN_STEP` at a time (at most until the first has finished), the one that
-        ends first kept.
+        ends first kept; else both where the planned chunks would start synchronously
+        (after the block's end).
         """
         for mix in mixes:
             trial = [(self._earliest(block, c, self._others(block, c)), c) for c in mix]
@@ -305,6 +307,10 @@ class AsyncScheduler:
                 if self._feasible(block, trial):
                     best = (end, trial)
                     break
+        if best is None:
+            trial = [(block.end() + c.offset, c) for c in mixes[0]]
+            if self._feasible(block, trial):
+                return trial, False
         return (None if best is None else best[1]), False
 
     @staticmethod
