@@ -10,7 +10,8 @@ their makespans.
 
 With ``--own-timing`` each arm's part of each step counts as re-timed by its own limits
 (:func:`sdar_motion_planner.async_chunks.own_timing`, what the asynchronous scheduler
-tries first): the bound of any schedule of those motions.
+tries first): the bound of any schedule of those motions (each part rounded up to the
+10 ms grid).
 
 Usage (after ``sdar bench --suite paper --methods sdar --out DIR``)::
 

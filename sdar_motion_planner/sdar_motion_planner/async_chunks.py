@@ -8,7 +8,8 @@ along its own waypoints with Ruckig at its own six joints' limits, flowing throu
 as the step planner's motions do (:func:`.timing.via_velocities`), standing through each
 of its gripper actions as long as in the step and not waiting where it waited for the
 other arm. The waypoints are where the step's trajectory ends a segment: Ruckig ends
-every segment at zero acceleration, exactly at its waypoint.
+every segment at zero acceleration, exactly at its waypoint (the ends of a stretch at
+constant velocity also count; they lie on the segment).
 
 A re-timed chunk leaves the polyline between waypoints (the arm flows on its own curve)
 and meets the other arm at other times than planned: :mod:`.async_schedule` keeps it
@@ -28,6 +29,7 @@ from sdar_description.cell import Cell
 from .timing import (
     JointLimits,
     SegmentTimer,
+    TimedTrajectory,
     concatenate,
     distinct_waypoints,
     hold,
@@ -41,6 +43,18 @@ DT = 0.01
 # Below this joint speed [rad/s] and acceleration [rad/s²] a sample of the step counts as
 # at rest, and as a segment end (the planner's segments end exactly there).
 _STILL = 1e-6
+# How far [s] a gripper event may lie outside the rest it belongs to (rounding only).
+_EVENT_TOL = 1e-6
+
+
+def _zeros(count: int) -> list[np.ndarray]:
+    """``count`` arrays (1, 6) of zeros: a standing sample's velocity and acceleration."""
+    return [np.zeros((1, 6)) for _ in range(count)]
+
+
+def _pre_shape(event: Mapping[str, Any], first_close: float) -> bool:
+    """An open before the arm's first grasp of the step: it only pre-shapes the fingers."""
+    return event["action"] == "open" and float(event["t"]) < first_close
 
 
 def _segment_ends(qdd: np.ndarray) -> np.ndarray:
@@ -60,16 +74,21 @@ def own_timing(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]] | None:
     """``arm``'s motion in ``step`` timed alone: (q, qd, qdd) on a ``dt`` grid, events.
 
-    The result runs from the step's start (the arm's first sample) to the arm's last
-    motion; gripper events keep their order and their hold, at times relative to the
-    start. None when the arm does not move in the step.
+    The result runs from the arm's first motion (or its first gripper event, if that
+    comes first and is not a pre-shape) to its last motion or the end of its last
+    gripper hold; gripper events keep their order, each on a sample at which the arm
+    stands, and their holds at least as long as in the step, at times relative to the
+    start. None when the arm does not move in the step, the step has no accelerations
+    (``qdd``), or one of its gripper events is not at one of the arm's rests.
     """
     traj = step["trajectory"]
     t = np.asarray(traj["t"], dtype=float)
     k = 6 * ARMS.index(arm)
     q = np.asarray(traj["q"], dtype=float)[:, k : k + 6]
     qd = np.asarray(traj["qd"], dtype=float)[:, k : k + 6]
-    qdd_all = np.asarray(traj.get("qdd", np.zeros((len(t), 12))), dtype=float)
+    if "qdd" not in traj:
+        return None  # without accelerations the segment ends cannot be found
+    qdd_all = np.asarray(traj["qdd"], dtype=float)
     moving = np.abs(qd).max(axis=1) >= _STILL
     if not moving.any():
         return None
@@ -84,6 +103,7 @@ def own_timing(
     events = sorted(
         (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
     )
+    first_close = next((e["t"] for e in events if e["action"] == "close"), math.inf)
     # Alternating rests and motions. A rest keeps the arm's gripper events, and from the
     # first of them on its length in the step (the gripper's travel and settling, also
     # after the arm's last motion); a rest without an event of its own (waiting for the
@@ -105,17 +125,26 @@ def own_timing(
                 clock += piece.duration
         else:
             until = t[j - 1]
-            here = [e for e in events if t[i] - 1e-9 <= e["t"] <= until + 1e-9]
+            here = [e for e in events if t[i] - _EVENT_TOL <= e["t"] <= until + _EVENT_TOL]
             events = [e for e in events if e not in here]
-            if here:
+            if here and i == 0 and all(_pre_shape(e, first_close) for e in here):
+                # Opening the fingers before the arm's first grasp, as the step starts: they
+                # open as the arm sets off (as in chunk_of), the arm does not wait for them.
+                out_events += [{**e, "t": 0.0} for e in here]
+            elif here:
+                # On the sample grid, so that the arm stands still at the event's sample.
+                pad = math.ceil(clock / dt - 1e-9) * dt - clock
+                if pad > 1e-12:
+                    parts.append(TimedTrajectory(np.array([pad]), q[i][None], *_zeros(2)))
+                    clock += pad
                 first = float(here[0]["t"])
                 out_events += [{**e, "t": clock + float(e["t"]) - first} for e in here]
                 if until - first > 0.0:
-                    parts.append(hold(q[i], until - first, dt))
+                    parts.append(hold(q[i], math.ceil((until - first) / dt - 1e-9) * dt, dt))
                     clock += parts[-1].duration
         i = j
-    if not parts:
-        return None
+    if events or not parts:
+        return None  # an event off the arm's rests: not this planner's step
     whole = concatenate(parts)
     steps = max(1, math.ceil(whole.duration / dt - 1e-9))
     grid = np.minimum(dt * np.arange(steps + 1), whole.duration)
@@ -221,5 +250,8 @@ def own_chunk_of(step: Mapping[str, Any], arm: str, cell: Cell) -> Chunk | None:
     if timed is None or len(timed[0]) >= planned.n:
         return None
     q, qd, qdd, events = timed
+    lim = cell.limits
+    if (q < np.asarray(lim.position_min)).any() or (q > np.asarray(lim.position_max)).any():
+        return None  # the flowing curve leaves the joint range (the validator's limits)
     events = [{**e, "t": round(math.ceil(e["t"] / DT - 1e-6) * DT, 6)} for e in events]
     return Chunk(arm, planned.step, q, qd, qdd, events, planned.moves, planned.offset)

@@ -17,7 +17,8 @@ Each chunk is first tried timed by its own arm's limits (:func:`.async_chunks.ow
 the same path, but not slowed to the other arm's pace): both arms re-timed, then one; each
 at its earliest, else one arm delayed by :data:`SCAN_STEP` at a time behind the other,
 else both after the block's end.
-Else, and where that ends later, the chunks as planned go at their earliest if feasible,
+Else (and, when the re-timed chunks could not go at their earliest, where the planned
+chunks end sooner) the chunks as planned go at their earliest if feasible,
 else as early before the synchronous start as stays feasible (searched from it
 backwards). When none is, the step runs as
 planned, synchronously, after both arms have finished: the current *block* ends there
@@ -224,9 +225,14 @@ class AsyncScheduler:
                     block = self._next_block(block)
                 placed = next(
                     (p for m in mixes if self._feasible(block, p := [(c.offset, c) for c in m])),
-                    [(c.offset, c) for c in chunks],
+                    None,
                 )
-                if placed and not self._feasible(block, placed):
+                if placed is None:
+                    placed = [(c.offset, c) for c in chunks]
+                    robust = not placed or self._feasible(block, placed)
+                else:
+                    robust = True
+                if not robust:
                     # Not robust to a late gripper on its own timelines (e.g. one arm
                     # acting while the other moves): the step stays synchronous, alone.
                     block.chunks += placed
@@ -282,8 +288,9 @@ class AsyncScheduler:
     ) -> tuple[list[tuple[int, Chunk]] | None, bool]:
         """Starts for a mix of re-timed chunks in ``block`` (or None), and whether at earliest.
 
-        Each mix with every chunk at its earliest, the first feasible kept; else the mix
-        of both arms re-timed with one arm at its earliest and the other delayed by
+        Each mix with every chunk at its earliest, the first feasible kept; else the first
+        mix (both arms re-timed, where both are shorter) with one arm at its earliest and
+        the other delayed by
         :data:`SCAN_STEP` at a time (at most until the first has finished), the one that
         ends first kept; else both where the planned chunks would start synchronously
         (after the block's end).

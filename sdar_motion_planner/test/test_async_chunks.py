@@ -30,7 +30,14 @@ def _arm(step, arm):
     return np.asarray(traj["t"]), np.asarray(traj["q"])[:, k : k + 6]
 
 
-def test_own_timing_keeps_the_arms_path_and_limits_and_is_shorter(cell, sync):
+def _hold_after(t, qd, time):
+    """Time [s] from ``time`` until the arm moves again (to the end if it does not)."""
+    k = int(np.searchsorted(t, time - 1e-9))
+    moving = np.flatnonzero(np.abs(qd[k:]).max(axis=1) > REST_SPEED)
+    return float(t[k + moving[0]] - t[k]) if len(moving) else float(t[-1] - t[k])
+
+
+def test_own_timing_keeps_the_arms_path_events_holds_and_limits(cell, sync):
     shorter = 0
     lim = cell.limits
     for step in sync["steps"]:
@@ -40,36 +47,52 @@ def test_own_timing_keeps_the_arms_path_and_limits_and_is_shorter(cell, sync):
             if timed is None:
                 continue
             q, qd, qdd, events = timed
+            grid = DT * np.arange(len(q))
             # At rest at both ends, where the step's arm starts and ends.
             t, q_step = _arm(step, arm)
+            k = 6 * ("left", "right").index(arm)
+            qd_step = np.asarray(step["trajectory"]["qd"])[:, k : k + 6]
             assert np.allclose(q[0], q_step[0], atol=1e-9)
             assert np.allclose(q[-1], q_step[-1], atol=1e-9)
-            assert not qd[0].any() and not qd[-1].any()
             # Inside the arm's limits (the sample grid's interpolation adds no overshoot).
             assert (np.abs(qd) <= np.asarray(lim.velocity) * (1 + 1e-6)).all()
             assert (np.abs(qdd) <= np.asarray(lim.acceleration) * (1 + 1e-3)).all()
-            # Every gripper event of the arm, in order, at rest at the planned joint angles.
+            assert (q >= np.asarray(lim.position_min)).all()
+            assert (q <= np.asarray(lim.position_max)).all()
+            # Every gripper event of the arm, in order, on a sample where the arm stands at
+            # the planned joint angles, and held at least as long as planned.
             own = [e for e in step["gripper_events"] if e["arm"] == arm]
             assert [(e["action"], e["object"]) for e in events] == [
                 (e["action"], e["object"]) for e in own
             ]
+            first_close = min((e["t"] for e in own if e["action"] == "close"), default=1e9)
             for e, f in zip(events, own, strict=True):
-                k = min(round(e["t"] / DT), len(q) - 1)
-                assert np.abs(qd[k]).max() <= REST_SPEED
+                k = round(e["t"] / DT)
+                assert abs(e["t"] / DT - k) < 1e-6 and k <= len(q) - 1
+                assert np.abs(qd[k]).max() < 1e-12
                 planned_q = np.array([np.interp(f["t"], t, q_step[:, j]) for j in range(6)])
-                assert np.allclose(q[k], planned_q, atol=2e-3), (e, f)
-            # The grasp's hold lasts as long as planned: close to the next motion.
+                assert np.allclose(q[k], planned_q, atol=1e-6), (e, f)
+                if not (f["action"] == "open" and f["t"] < first_close and f["t"] <= t[0]):
+                    held = _hold_after(grid, qd, e["t"])
+                    assert held >= _hold_after(t, qd_step, f["t"]) - 1e-6, (e, f)
             shorter += planned is not None and len(q) < planned.n
     assert shorter > 0, "no arm moved faster on its own than in step with the other"
 
 
-def test_own_chunks_shorter_only(cell, sync):
-    for step in sync["steps"]:
-        for arm in ("left", "right"):
-            own, planned = own_chunk_of(step, arm, cell), chunk_of(step, arm)
-            if own is not None:
-                assert own.n < planned.n
-                assert own.moves == planned.moves and own.offset == planned.offset
+def test_own_timing_refuses_a_step_without_accelerations_or_with_a_stray_event(cell, sync):
+    step = next(s for s in sync["steps"] if own_chunk_of(s, "left", cell) is not None)
+    assert own_timing(step, "left", cell) is not None
+    bare = {**step, "trajectory": {k: v for k, v in step["trajectory"].items() if k != "qdd"}}
+    assert own_timing(bare, "left", cell) is None and own_chunk_of(bare, "left", cell) is None
+    # A grasp moved into the middle of the arm's motion belongs to no rest.
+    t, _ = _arm(step, "left")
+    events = [dict(e) for e in step["gripper_events"]]
+    close = next(e for e in events if e["arm"] == "left" and e["action"] == "close")
+    moving = np.flatnonzero(
+        np.abs(np.asarray(step["trajectory"]["qd"])[:, :6]).max(axis=1) > 10 * REST_SPEED
+    )
+    close["t"] = float(t[moving[len(moving) // 2]])
+    assert own_timing({**step, "gripper_events": events}, "left", cell) is None
 
 
 def test_asynchronous_arms_move_at_their_own_pace(cell, instance, sync):
