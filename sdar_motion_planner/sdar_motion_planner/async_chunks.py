@@ -28,11 +28,11 @@ from sdar_description.cell import Cell
 
 from .timing import (
     JointLimits,
-    SegmentTimer,
     TimedTrajectory,
     concatenate,
     distinct_waypoints,
     hold,
+    time_segments,
     via_velocities,
 )
 from .validate import ARMS, REST_SPEED
@@ -45,11 +45,6 @@ DT = 0.01
 _STILL = 1e-6
 # How far [s] a gripper event may lie outside the rest it belongs to (rounding only).
 _EVENT_TOL = 1e-6
-
-
-def _zeros(count: int) -> list[np.ndarray]:
-    """``count`` arrays (1, 6) of zeros: a standing sample's velocity and acceleration."""
-    return [np.zeros((1, 6)) for _ in range(count)]
 
 
 def _pre_shape(event: Mapping[str, Any], first_close: float) -> bool:
@@ -92,13 +87,7 @@ def own_timing(
     moving = np.abs(qd).max(axis=1) >= _STILL
     if not moving.any():
         return None
-    lim = cell.limits
-    limits = JointLimits(
-        np.asarray(lim.velocity, float),
-        np.asarray(lim.acceleration, float),
-        np.asarray(lim.jerk, float),
-    )
-    timer = SegmentTimer(limits, dt)
+    limits = JointLimits.of_arms(cell.limits)
     ends = set(_segment_ends(qdd_all).tolist())
     events = sorted(
         (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
@@ -118,11 +107,8 @@ def own_timing(
             w = distinct_waypoints(q[sorted({a, b} | {m for m in ends if a < m < b})])
             if len(w) >= 2:
                 v = via_velocities(w, limits)
-                piece = concatenate(
-                    [timer.segment(w[m], v[m], w[m + 1], v[m + 1]) for m in range(len(w) - 1)]
-                )
-                parts.append(piece)
-                clock += piece.duration
+                parts.append(concatenate(time_segments(w, limits, velocities=v, dt=dt)))
+                clock += parts[-1].duration
         else:
             until = t[j - 1]
             here = [e for e in events if t[i] - _EVENT_TOL <= e["t"] <= until + _EVENT_TOL]
@@ -135,7 +121,8 @@ def own_timing(
                 # On the sample grid, so that the arm stands still at the event's sample.
                 pad = math.ceil(clock / dt - 1e-9) * dt - clock
                 if pad > 1e-12:
-                    parts.append(TimedTrajectory(np.array([pad]), q[i][None], *_zeros(2)))
+                    still = np.zeros((1, 6))
+                    parts.append(TimedTrajectory(np.array([pad]), q[i][None], still, still))
                     clock += pad
                 first = float(here[0]["t"])
                 out_events += [{**e, "t": clock + float(e["t"]) - first} for e in here]

@@ -135,9 +135,10 @@ class AsyncScheduler:
         move = next(m for m in moves if int(m["object"]) == int(event["object"]))
         return Pose2(*move["from" if event["action"] == "close" else "to"])
 
-    def _earliest(self, block: _Block, chunk: Chunk, others: list[tuple[int, Chunk]]) -> int:
+    def _earliest(self, block: _Block, chunk: Chunk) -> int:
         """First start sample of ``chunk`` after its arm and every related event allow."""
         start = block.free(chunk.arm)
+        others = [(s, o) for s, o in block.chunks if o.arm != chunk.arm]
         objects = self.instance.objects
         for e in chunk.events:
             if e["action"] == "open" and not any(
@@ -223,16 +224,12 @@ class AsyncScheduler:
                 if block.steps:
                     blocks.append(block)
                     block = self._next_block(block)
-                placed = next(
+                own = next(
                     (p for m in mixes if self._feasible(block, p := [(c.offset, c) for c in m])),
                     None,
                 )
-                if placed is None:
-                    placed = [(c.offset, c) for c in chunks]
-                    robust = not placed or self._feasible(block, placed)
-                else:
-                    robust = True
-                if not robust:
+                placed = own or [(c.offset, c) for c in chunks]
+                if own is None and placed and not self._feasible(block, placed):
                     # Not robust to a late gripper on its own timelines (e.g. one arm
                     # acting while the other moves): the step stays synchronous, alone.
                     block.chunks += placed
@@ -296,7 +293,7 @@ class AsyncScheduler:
         (after the block's end).
         """
         for mix in mixes:
-            trial = [(self._earliest(block, c, self._others(block, c)), c) for c in mix]
+            trial = [(self._earliest(block, c), c) for c in mix]
             if self._feasible(block, trial):
                 return trial, True
         if not mixes or len(mixes[0]) < 2:
@@ -304,8 +301,8 @@ class AsyncScheduler:
         best, step = None, round(SCAN_STEP / DT)
         for lead in (0, 1):
             first, second = mixes[0][lead], mixes[0][1 - lead]
-            s0 = self._earliest(block, first, self._others(block, first))
-            s1 = self._earliest(block, second, self._others(block, second))
+            s0 = self._earliest(block, first)
+            s1 = self._earliest(block, second)
             for s in range(max(s1, s0) + step, s0 + first.n + step, step):
                 trial = [(s0, first), (s, second)]
                 end = max(s0 + first.n, s + second.n)
@@ -320,11 +317,6 @@ class AsyncScheduler:
                 return trial, False
         return (None if best is None else best[1]), False
 
-    @staticmethod
-    def _others(block: _Block, chunk: Chunk) -> list[tuple[int, Chunk]]:
-        """The block's chunks of the other arm than ``chunk``'s."""
-        return [(s, o) for s, o in block.chunks if o.arm != chunk.arm]
-
     def _place(self, block: _Block, chunks: list[Chunk]) -> list[tuple[int, Chunk]] | None:
         """Start samples for this step's chunks inside ``block``, or None (synchronous).
 
@@ -334,10 +326,7 @@ class AsyncScheduler:
         feasible starts lie next to the synchronous one.
         """
         sync = block.end()
-        earliest = {}
-        for c in chunks:
-            others = [(s, o) for s, o in block.chunks if o.arm != c.arm]
-            earliest[c.arm] = self._earliest(block, c, others)
+        earliest = {c.arm: self._earliest(block, c) for c in chunks}
 
         def trial_at(shift: int) -> list[tuple[int, Chunk]]:
             return [(max(earliest[c.arm], sync + c.offset - shift), c) for c in chunks]

@@ -168,10 +168,7 @@ class PhasePlanning(OptionSelection):
     @cached_property
     def _limits(self) -> JointLimits:
         """Both arms' velocity, acceleration and jerk limits (12,) for Ruckig."""
-        lim = self.cell.limits
-        return JointLimits(
-            np.tile(lim.velocity, 2), np.tile(lim.acceleration, 2), np.tile(lim.jerk, 2)
-        )
+        return JointLimits.of_arms(self.cell.limits, 2)
 
     @cached_property
     def _position_limits(self) -> tuple[np.ndarray, np.ndarray]:

@@ -54,6 +54,13 @@ class JointLimits:
     acceleration: npt.NDArray[np.float64]
     jerk: npt.NDArray[np.float64]
 
+    @classmethod
+    def of_arms(cls, limits, arms: int = 1) -> JointLimits:
+        """The limits of ``arms`` arms side by side from a cell's per-arm ``limits``."""
+        return cls(*(np.tile(np.asarray(v, dtype=float), arms) for v in (
+            limits.velocity, limits.acceleration, limits.jerk
+        )))  # fmt: skip
+
 
 def hold(q: npt.ArrayLike, duration: float, dt: float) -> TimedTrajectory:
     """Stand still at q for ``duration`` [s] (gripper actions)."""
