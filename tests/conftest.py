@@ -57,3 +57,21 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("system") is not None:
             item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=2))
+
+
+# The first failure of every system test that passed on its rerun: (test, phase, text).
+_RERUNS: list[tuple[str, str, str]] = []
+
+
+def pytest_runtest_logreport(report):
+    """Keep why a system test's first attempt failed (the summary only names the test)."""
+    if report.outcome == "rerun":
+        text = str(getattr(report.longrepr, "reprtraceback", report.longrepr))
+        _RERUNS.append((report.nodeid, report.when, text))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Print the end of each rerun test's first failure, so a rare one can be traced."""
+    for nodeid, when, text in _RERUNS:
+        terminalreporter.section(f"first attempt of {nodeid} ({when}) failed", sep="-")
+        terminalreporter.write_line("\n".join(text.splitlines()[-40:]))
