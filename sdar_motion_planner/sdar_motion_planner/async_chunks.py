@@ -18,6 +18,7 @@ only where the whole block, checked at its actual times, stays collision-free.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from typing import Any
 import numpy as np
 from sdar_description.cell import Cell
 
+from .markers import arm_tcp_path
 from .timing import (
     JointLimits,
     TimedTrajectory,
@@ -43,6 +45,9 @@ DT = 0.01
 # Below this joint speed [rad/s] and acceleration [rad/s²] a sample of the step counts as
 # at rest, and as a segment end (the planner's segments end exactly there).
 _STILL = 1e-6
+# A segment whose TCP moves less than this [m] sideways and more up or down is a
+# vertical leg (an approach or a retreat).
+_VERTICAL_XY = 1e-3
 # How far [s] a gripper event may lie outside the rest it belongs to (rounding only).
 _EVENT_TOL = 1e-6
 
@@ -64,8 +69,30 @@ def _segment_ends(qdd: np.ndarray) -> np.ndarray:
     return np.flatnonzero(still & ~inner)
 
 
+def _direct(waypoints: np.ndarray, cell: Cell, arm: str) -> np.ndarray:
+    """The waypoints without those inside a free leg: each leg straight in joint space.
+
+    Kept: the ends and both ends of every vertical leg (the TCP straight down or up onto
+    an object or its spot: the approach and retreat stay as planned); dropped: the
+    path planner's vertices in between (they went around the other arm where it stood
+    in the synchronous step).
+    """
+    if len(waypoints) <= 2:
+        return waypoints
+    tcp = arm_tcp_path(cell, arm, waypoints)
+    step = np.diff(tcp, axis=0)
+    vertical = (np.hypot(step[:, 0], step[:, 1]) < _VERTICAL_XY) & (
+        np.abs(step[:, 2]) > _VERTICAL_XY
+    )
+    keep = np.zeros(len(waypoints), dtype=bool)
+    keep[[0, -1]] = True
+    keep[:-1] |= vertical
+    keep[1:] |= vertical
+    return waypoints[keep]
+
+
 def own_timing(
-    step: Mapping[str, Any], arm: str, cell: Cell, dt: float = DT
+    step: Mapping[str, Any], arm: str, cell: Cell, dt: float = DT, *, direct: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]] | None:
     """``arm``'s motion in ``step`` timed alone: (q, qd, qdd) on a ``dt`` grid, events.
 
@@ -105,6 +132,8 @@ def own_timing(
         if moving[i]:
             a, b = max(i - 1, 0), min(j, n - 1)
             w = distinct_waypoints(q[sorted({a, b} | {m for m in ends if a < m < b})])
+            if direct:
+                w = _direct(w, cell, arm)
             if len(w) >= 2:
                 v = via_velocities(w, limits)
                 parts.append(concatenate(time_segments(w, limits, velocities=v, dt=dt)))
@@ -226,14 +255,16 @@ def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
     )
 
 
-def own_chunk_of(step: Mapping[str, Any], arm: str, cell: Cell) -> Chunk | None:
+def own_chunk_of(
+    step: Mapping[str, Any], arm: str, cell: Cell, *, direct: bool = False
+) -> Chunk | None:
     """``arm``'s chunk of a synchronous step timed by its own limits (:func:`own_timing`).
 
     None when the arm does not move in the step, or when its own timing is not shorter
     than the chunk as planned (``planned``).
     """
     planned = chunk_of(step, arm)
-    timed = own_timing(step, arm, cell) if planned is not None else None
+    timed = own_timing(step, arm, cell, direct=direct) if planned is not None else None
     if timed is None or len(timed[0]) >= planned.n:
         return None
     q, qd, qdd, events = timed
@@ -242,3 +273,34 @@ def own_chunk_of(step: Mapping[str, Any], arm: str, cell: Cell) -> Chunk | None:
         return None  # the flowing curve leaves the joint range (the validator's limits)
     events = [{**e, "t": round(math.ceil(e["t"] / DT - 1e-6) * DT, 6)} for e in events]
     return Chunk(arm, planned.step, q, qd, qdd, events, planned.moves, planned.offset)
+
+
+def split_at_grasps(chunk: Chunk) -> list[Chunk]:
+    """``chunk`` cut where its arm sets off after each grasp (one part without a grasp).
+
+    Each cut lies on the last sample of the arm's rest after a ``close`` (the object held,
+    the gripper's hold over), so every part starts and ends at rest and the arm may wait
+    there, holding the object, for the other arm. The parts keep the chunk's moves; each
+    event goes to the part it lies in, at its time from that part's start.
+    """
+    moving = np.abs(chunk.qd).max(axis=1) > REST_SPEED
+    cuts = []
+    for e in (e for e in chunk.events if e["action"] == "close"):
+        k = round(e["t"] / DT)
+        after = np.flatnonzero(moving[k:])
+        if len(after) and 0 < k + int(after[0]) - 1 < chunk.n - 1:
+            cuts.append(k + int(after[0]) - 1)
+    bounds = [0, *sorted(set(cuts)), chunk.n - 1]
+    parts, left = [], list(chunk.events)
+    for a, b in itertools.pairwise(bounds):
+        mine = [e for e in left if round(e["t"] / DT) <= b]  # an event on a cut: the earlier
+        left = [e for e in left if e not in mine]
+        events = [{**e, "t": round(e["t"] - a * DT, 6)} for e in mine]
+        qd, qdd = chunk.qd[a : b + 1].copy(), chunk.qdd[a : b + 1].copy()
+        qd[[0, -1]] = 0.0
+        qdd[[0, -1]] = 0.0
+        q = chunk.q[a : b + 1]
+        parts.append(
+            Chunk(chunk.arm, chunk.step, q, qd, qdd, events, chunk.moves, chunk.offset + a)
+        )
+    return parts

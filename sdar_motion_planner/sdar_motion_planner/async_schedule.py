@@ -14,15 +14,20 @@ is moved as early as its own previous chunk, the objects and the other arm allow
   (:func:`.validate.check_delays`: the coordination the driver shim keeps).
 
 Each chunk is first tried timed by its own arm's limits (:func:`.async_chunks.own_chunk_of`:
-the same path, but not slowed to the other arm's pace): both arms re-timed, then one; each
-at its earliest, else one arm delayed by :data:`SCAN_STEP` at a time behind the other,
-else both after the block's end.
+not slowed to the other arm's pace), each free leg straight (``direct``: the path
+planner's detours went around the other arm where it stood in the synchronous step) or
+along the planned path: both arms so, then one; of those feasible at their earliest, the
+one that ends first; else one arm delayed by :data:`SCAN_STEP` at a time behind the
+other, or one arm's chunk cut at its grasp and the arm waiting there, holding the object
+(:meth:`AsyncScheduler._place_split`), whichever ends first; else after the block's end.
 Else (and, when the re-timed chunks could not go at their earliest, where the planned
 chunks end sooner) the chunks as planned go at their earliest if feasible,
 else as early before the synchronous start as stays feasible (searched from it
-backwards). When none is, the step runs as
+backwards). When none is, or the placement would end later than the step run
+synchronously after the block, the step runs as
 planned, synchronously, after both arms have finished: the current *block* ends there
-(both arms at rest, nothing held) and a new one begins. A block of several steps is a
+(both arms at rest, nothing held) and a new one begins. No block, and so no plan, ends
+later than synchronously. A block of several steps is a
 plan step of mode ``asynchronous``: one 12-DoF trajectory on the block's clock with
 each arm's gripper events (the acting arm at rest), its moves in the order they are
 carried out; a block of one step is that step unchanged.
@@ -30,6 +35,7 @@ carried out; a block of one step is that step unchanged.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping
@@ -43,7 +49,7 @@ from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.geometry import footprint_distance
 from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
 
-from .async_chunks import DT, Chunk, chunk_of, own_chunk_of
+from .async_chunks import DT, Chunk, chunk_of, own_chunk_of, split_at_grasps
 from .collision import CollisionScene
 from .validate import (
     ARMS,
@@ -61,6 +67,8 @@ from .validate import (
 RELATED_GAP = 0.03
 # Step [s] of the search for a step's start between the synchronous and the earliest.
 SCAN_STEP = 0.25
+# Longest wait [s] tried for a part of a chunk cut at a grasp (the arm holding the object).
+MAX_PART_DELAY = 3.0
 # How far [s] either arm may run behind the other on its timeline (its gripper confirmed
 # late, a slower speed scaling): every block is checked with each arm this late (plan
 # header ``drift_tolerance_s``; the driver shim's async_timing_tolerance must not exceed
@@ -76,6 +84,9 @@ class _Block:
     state: TableState
     chunks: list[tuple[int, Chunk]] = field(default_factory=list)
     steps: list[dict[str, Any]] = field(default_factory=list)
+    # The table state just before a trial's first sample, by (chunks in the block, that
+    # sample, which arm runs late or None): only the block's own events lie before it.
+    prefixes: dict[tuple[int, int, str | None], TableState] = field(default_factory=dict)
 
     def free(self, arm: str) -> int:
         """Sample at which ``arm`` has finished its last chunk."""
@@ -109,6 +120,11 @@ class _Block:
         return t, q, qd, qdd, events
 
 
+def _samples(step: Mapping[str, Any]) -> int:
+    """Samples of a synchronous step's trajectory on the :data:`DT` grid."""
+    return round(float(step["trajectory"]["t"][-1]) / DT) + 1
+
+
 def _end(placed: list[tuple[int, Chunk]]) -> int:
     """The sample at which the last of the placed chunks ends."""
     return max(s + c.n for s, c in placed)
@@ -127,7 +143,8 @@ class AsyncScheduler:
         self, instance: Instance, cell: Cell, options: ValidationOptions | None = None
     ) -> None:
         self.instance, self.cell = instance, cell
-        self.options = options or ValidationOptions()
+        # Only the verdicts of the trials count here: collisions are not named.
+        self.options = dataclasses.replace(options or ValidationOptions(), explain=False)
         self.scene = CollisionScene(cell, instance.objects)
         self.checks = 0
 
@@ -165,13 +182,21 @@ class AsyncScheduler:
                         start = max(start, let_go - round(e["t"] / DT))
         return start
 
-    def _check_from(self, block: _Block, t, q, events, w0: int) -> None:
-        """Check the timeline from sample ``w0`` on (the events before it only followed)."""
+    def _check_from(self, block: _Block, t, q, events, w0: int, late: str | None = None) -> None:
+        """Check the timeline from sample ``w0`` on (the events before it only followed).
+
+        ``late``: the arm whose timeline runs :data:`DRIFT_TOLERANCE` late in ``t, q``.
+        """
         split = t[w0] - 1e-9
-        state = check_timeline(
-            self.scene, self.instance, self.cell, t, q, [e for e in events if e["t"] < split],
-            block.state, where="schedule", options=self.options, collisions=False,
-        )  # fmt: skip
+        key = (len(block.chunks), w0, late)
+        state = block.prefixes.get(key)
+        if state is None:
+            state = check_timeline(
+                self.scene, self.instance, self.cell, t, q,
+                [e for e in events if e["t"] < split], block.state, where="schedule",
+                options=self.options, collisions=False,
+            )  # fmt: skip
+            block.prefixes[key] = state
         check_timeline(
             self.scene, self.instance, self.cell, t[w0:], q[w0:],
             [e for e in events if e["t"] >= split], state, where="schedule", options=self.options,
@@ -189,7 +214,7 @@ class AsyncScheduler:
                 where="schedule", options=self.options, after=float(t[w0]),
             )  # fmt: skip
             for arm in ARMS:
-                self._check_from(block, *shifted(t, q, events, arm, DRIFT_TOLERANCE), w0)
+                self._check_from(block, *shifted(t, q, events, arm, DRIFT_TOLERANCE), w0, arm)
         except PlanViolation:
             return False
         return True
@@ -220,6 +245,8 @@ class AsyncScheduler:
                     planned = self._place(block, chunks)
                     if placed is None or (planned is not None and _end(planned) < _end(placed)):
                         placed = planned
+                if placed is not None and _end(placed) > block.end() + _samples(step):
+                    placed = None  # later than the step run synchronously after the block
             if placed is None:  # the step after both arms have finished
                 if block.steps:
                     blocks.append(block)
@@ -272,32 +299,58 @@ class AsyncScheduler:
     def _own_mixes(self, step: Mapping[str, Any], chunks: list[Chunk]) -> list[list[Chunk]]:
         """The step's chunks with each arm timed alone (:func:`.async_chunks.own_chunk_of`).
 
-        Both arms re-timed first, then each one alone; none where neither is shorter.
+        Both arms re-timed with straight free legs, then along their paths; then one arm
+        straight and the other along its path, then one re-timed and the other as
+        planned; none where neither is shorter.
         """
+        mixes = []
         own = {c.arm: o for c in chunks if (o := own_chunk_of(step, c.arm, self.cell))}
-        mixes = [[own.get(c.arm, c) for c in chunks]] if own else []
+        direct = {
+            c.arm: o
+            for c in chunks
+            if (o := own_chunk_of(step, c.arm, self.cell, direct=True))
+            and not (c.arm in own and np.array_equal(o.q, own[c.arm].q))  # nothing straightened
+        }
+        for fast in (direct, own):
+            if fast:
+                mixes.append([fast.get(c.arm, own.get(c.arm, c)) for c in chunks])
+        if len(direct) == 2:
+            mixes += [
+                [direct[c.arm] if c.arm == arm else own.get(c.arm, c) for c in chunks]
+                for arm in ARMS
+            ]
         if len(own) == 2:
             mixes += [[own[c.arm] if c.arm == arm else c for c in chunks] for arm in ARMS]
-        return mixes
+        unique = {tuple(map(id, mix)): mix for mix in mixes}  # the first of equal mixes
+        return list(unique.values())
 
     def _place_own(
         self, block: _Block, mixes: list[list[Chunk]]
     ) -> tuple[list[tuple[int, Chunk]] | None, bool]:
         """Starts for a mix of re-timed chunks in ``block`` (or None), and whether at earliest.
 
-        Each mix with every chunk at its earliest, the first feasible kept; else the first
+        Each mix with every chunk at its earliest, the feasible one that ends first kept
+        (then by the sum of both ends); else the first
         mix (both arms re-timed, where both are shorter) with one arm at its earliest and
         the other delayed by
         :data:`SCAN_STEP` at a time (at most until the first has finished), the one that
-        ends first kept; else both where the planned chunks would start synchronously
-        (after the block's end).
+        ends first kept, or one arm's chunk in parts (:meth:`_place_split`) where that ends
+        sooner; else the mix that ends first where the planned chunks would start
+        synchronously (after the block's end).
         """
+        found = None
         for mix in mixes:
             trial = [(self._earliest(block, c), c) for c in mix]
-            if self._feasible(block, trial):
-                return trial, True
-        if not mixes or len(mixes[0]) < 2:
+            key = (_end(trial), sum(s + c.n for s, c in trial))
+            if (found is None or key < found[0]) and self._feasible(block, trial):
+                found = (key, trial)
+        if found is not None:
+            return found[1], True
+        if not mixes:
             return None, False
+        split = self._place_split(block, mixes[0])
+        if len(mixes[0]) < 2:
+            return (None if split is None else split[1]), False
         best, step = None, round(SCAN_STEP / DT)
         for lead in (0, 1):
             first, second = mixes[0][lead], mixes[0][1 - lead]
@@ -311,11 +364,48 @@ class AsyncScheduler:
                 if self._feasible(block, trial):
                     best = (end, trial)
                     break
-        if best is None:
-            trial = [(block.end() + c.offset, c) for c in mixes[0]]
-            if self._feasible(block, trial):
-                return trial, False
+        if split is not None and (best is None or split[0] < best[0]):
+            best = split
+        if best is None:  # after the block's end, the mix that ends first
+            trials = [[(block.end() + c.offset, c) for c in mix] for mix in mixes]
+            for trial in sorted(trials, key=_end):
+                if self._feasible(block, trial):
+                    return trial, False
         return (None if best is None else best[1]), False
+
+    def _place_split(
+        self, block: _Block, mix: list[Chunk]
+    ) -> tuple[int, list[tuple[int, Chunk]]] | None:
+        """One arm's chunk of ``mix`` in parts (:func:`.async_chunks.split_at_grasps`).
+
+        The other arm's chunk (if any) at its earliest; then each part at the earliest
+        after the previous one, delayed by :data:`SCAN_STEP` at a time (at most
+        :data:`MAX_PART_DELAY`) until the block stays feasible: the arm goes ahead to its
+        grasp and waits there, holding the object, where the whole chunk would have
+        waited before it set off. The trial that ends first, with its end sample.
+        """
+        best, step = None, round(SCAN_STEP / DT)
+        for lead in range(len(mix)):
+            parts = split_at_grasps(mix[lead])
+            if len(parts) < 2:
+                continue
+            trial = [(self._earliest(block, c), c) for c in mix if c is not mix[lead]]
+            previous = None
+            for part in parts:
+                s0 = self._earliest(block, part)
+                if previous is not None:
+                    s0 = max(s0, previous[0] + previous[1].n - 1)
+                for s in range(s0, s0 + round(MAX_PART_DELAY / DT) + 1, step):
+                    if self._feasible(block, [*trial, (s, part)]):
+                        trial.append((s, part))
+                        previous = (s, part)
+                        break
+                else:
+                    trial = None
+                    break
+            if trial is not None and (best is None or _end(trial) < best[0]):
+                best = (_end(trial), trial)
+        return best
 
     def _place(self, block: _Block, chunks: list[Chunk]) -> list[tuple[int, Chunk]] | None:
         """Start samples for this step's chunks inside ``block``, or None (synchronous).

@@ -39,6 +39,9 @@ class ValidationOptions:
         position_tol, angle_tol: object pose tolerance [m], [rad] at goals and placements.
         limit_tol: relative slack on velocity and acceleration limits.
         continuity_tol: largest joint jump [rad] between steps.
+        explain: name the colliding pairs in a collision's message (a second sweep over
+            every pair; the asynchronous scheduler, which only needs the verdict of its
+            many trials, turns it off).
     """
 
     resolution: float = TRAJECTORY_CHECK_RESOLUTION
@@ -46,6 +49,7 @@ class ValidationOptions:
     angle_tol: float = math.radians(1.0)
     limit_tol: float = 1e-3
     continuity_tol: float = 1e-4
+    explain: bool = True
 
 
 class PlanViolation(Exception):  # noqa: N818 - a violation, as users say it
@@ -223,8 +227,9 @@ def check_timeline(
         if collisions:
             _set_scene(scene, on_table, held, openings)
             _check_segment(
-                scene, q[segment_start : end + 1], t[segment_start : end + 1], o.resolution, where
-            )
+                scene, q[segment_start : end + 1], t[segment_start : end + 1], o.resolution, where,
+                explain=o.explain,
+            )  # fmt: skip
         segment_start = end
         if event is None:
             break
@@ -448,7 +453,13 @@ def _set_scene(scene: CollisionScene, on_table, held, openings) -> None:
 
 
 def _check_segment(
-    scene: CollisionScene, q: np.ndarray, t: np.ndarray, resolution: float, where: str
+    scene: CollisionScene,
+    q: np.ndarray,
+    t: np.ndarray,
+    resolution: float,
+    where: str,
+    *,
+    explain: bool = True,
 ) -> None:
     if len(q) == 0:
         return
@@ -457,5 +468,5 @@ def _check_segment(
     if hits.any():
         bad = dense[int(np.argmax(hits))]
         k = int(np.argmin(np.abs(q - bad).max(axis=1)))
-        pairs = scene.colliding_pairs(bad)
-        raise PlanViolation(f"{where}, t={t[k]:.3f} s", f"collision between {pairs[:2]}")
+        what = f"collision between {scene.colliding_pairs(bad)[:2]}" if explain else "collision"
+        raise PlanViolation(f"{where}, t={t[k]:.3f} s", what)

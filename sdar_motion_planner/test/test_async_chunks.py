@@ -4,7 +4,13 @@ import json
 
 import numpy as np
 import pytest
-from sdar_motion_planner.async_chunks import DT, chunk_of, own_chunk_of, own_timing
+from sdar_motion_planner.async_chunks import (
+    DT,
+    chunk_of,
+    own_chunk_of,
+    own_timing,
+    split_at_grasps,
+)
 from sdar_motion_planner.async_schedule import make_asynchronous
 from sdar_motion_planner.tamp import plan_instance
 from sdar_motion_planner.validate import REST_SPEED, arm_moving, validate_plan
@@ -111,3 +117,36 @@ def test_asynchronous_arms_move_at_their_own_pace(cell, instance, sync):
         moving_time(sync, a) for a in ("left", "right")
     )
     assert doc["metrics"]["makespan_s"] < sync["metrics"]["makespan_s"]
+
+
+def test_a_chunk_cut_at_its_grasps_waits_only_holding_the_object(cell, sync):
+    cut = 0
+    for step in sync["steps"]:
+        for arm in ("left", "right"):
+            for chunk in filter(None, (chunk_of(step, arm), own_chunk_of(step, arm, cell))):
+                parts = split_at_grasps(chunk)
+                closes = [e for e in chunk.events if e["action"] == "close"]
+                assert len(parts) <= len(closes) + 1
+                cut += len(parts) > 1
+                # The parts put end to end are the chunk: same samples, same events at
+                # the same times, each part at rest where it starts and ends.
+                q = np.concatenate([parts[0].q, *(p.q[1:] for p in parts[1:])])
+                assert np.array_equal(q, chunk.q)
+                starts = np.cumsum([0] + [p.n - 1 for p in parts[:-1]])
+                events = [
+                    {**e, "t": round(e["t"] + DT * s, 6)}
+                    for s, p in zip(starts, parts, strict=True)
+                    for e in p.events
+                ]
+                assert [(e["action"], e["object"]) for e in events] == [
+                    (e["action"], e["object"]) for e in chunk.events
+                ]
+                assert np.allclose([e["t"] for e in events], [e["t"] for e in chunk.events])
+                for s, p in zip(starts, parts, strict=True):
+                    assert p.offset == chunk.offset + s and p.moves == chunk.moves
+                    assert not p.qd[[0, -1]].any() and not p.qdd[[0, -1]].any()
+                    assert np.abs(chunk.qd[s]).max() <= REST_SPEED
+                # Every part but the last ends holding: its last event is a grasp.
+                for p in parts[:-1]:
+                    assert p.events and p.events[-1]["action"] == "close"
+    assert cut > 0, "no chunk was cut at a grasp"
