@@ -9,13 +9,14 @@ it moves again. Summed over the plans of a ``sdar bench`` output directory, agai
 their makespans.
 
 With ``--own-timing`` each arm's part of each step counts as re-timed by its own limits
-(:func:`sdar_motion_planner.async_chunks.own_timing`, what the asynchronous scheduler
-tries first): the bound of any schedule of those motions (each part rounded up to the
-10 ms grid).
+(:func:`sdar_motion_planner.async_chunks.own_timing`): the bound of any schedule of those
+motions (each part rounded up to the 10 ms grid); with ``--direct`` too, each free leg
+straight in joint space (what the asynchronous scheduler tries first; not every such
+leg is collision-free, so this bounds it from below, not a schedule it can reach).
 
 Usage (after ``sdar bench --suite paper --methods sdar --out DIR``)::
 
-    python tools/coordination_bound.py DIR/plans/*_sdar.json [--own-timing]
+    python tools/coordination_bound.py DIR/plans/*_sdar.json [--own-timing [--direct]]
 """
 
 from __future__ import annotations
@@ -29,16 +30,17 @@ from sdar_motion_planner.async_chunks import DT, own_timing
 from sdar_motion_planner.validate import ARMS, REST_SPEED
 
 
-def own_work(plan: dict, cell=None) -> dict[str, float]:
+def own_work(plan: dict, cell=None, *, direct: bool = False) -> dict[str, float]:
     """Each arm's motion time plus its own gripper dwells [s] over a plan's steps.
 
-    With a ``cell``, each arm's part of a step as timed by its own limits.
+    With a ``cell``, each arm's part of a step as timed by its own limits (``direct``:
+    with its free legs straight).
     """
     busy = dict.fromkeys(ARMS, 0.0)
     for step in plan["steps"]:
         if cell is not None:
             for arm in ARMS:
-                timed = own_timing(step, arm, cell)
+                timed = own_timing(step, arm, cell, direct=direct)
                 busy[arm] += 0.0 if timed is None else (len(timed[0]) - 1) * DT
             continue
         t = np.asarray(step["trajectory"]["t"], dtype=float)
@@ -69,6 +71,11 @@ def main() -> None:
     parser.add_argument(
         "--own-timing", action="store_true", help="each arm's part timed by its own limits"
     )
+    parser.add_argument(
+        "--direct",
+        action="store_true",
+        help="with --own-timing: each free leg straight (what the scheduler tries first)",
+    )
     parser.add_argument("--cell", default="config/cell.yaml", help="cell description")
     args = parser.parse_args()
     cell = load_cell(args.cell) if args.own_timing else None
@@ -79,7 +86,7 @@ def main() -> None:
         if not plan.get("success"):
             continue
         m = float(plan["metrics"]["makespan_s"])
-        b = max(own_work(plan, cell).values())
+        b = max(own_work(plan, cell, direct=args.direct).values())
         print(f"{path}: makespan {m:.1f} s, busier arm's work {b:.1f} s ({_pct(b, m)})")
         makespan += m
         bound += b

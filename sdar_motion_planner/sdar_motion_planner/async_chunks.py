@@ -18,6 +18,7 @@ only where the whole block, checked at its actual times, stays collision-free.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Mapping
@@ -69,16 +70,15 @@ def _segment_ends(qdd: np.ndarray) -> np.ndarray:
     return np.flatnonzero(still & ~inner)
 
 
-def _direct(waypoints: np.ndarray, cell: Cell, arm: str) -> np.ndarray:
+def _direct(waypoints: np.ndarray, cell: Cell, arm: str) -> tuple[np.ndarray, np.ndarray]:
     """The waypoints without those inside a free leg: each leg straight in joint space.
 
     Kept: the ends and both ends of every vertical leg (the TCP straight down or up onto
     an object or its spot: the approach and retreat stay as planned); dropped: the
     path planner's vertices in between (they went around the other arm where it stood
-    in the synchronous step).
+    in the synchronous step). Also which of the kept segments are free legs (not
+    vertical).
     """
-    if len(waypoints) <= 2:
-        return waypoints
     tcp = arm_tcp_path(cell, arm, waypoints)
     step = np.diff(tcp, axis=0)
     vertical = (np.hypot(step[:, 0], step[:, 1]) < _VERTICAL_XY) & (
@@ -88,11 +88,21 @@ def _direct(waypoints: np.ndarray, cell: Cell, arm: str) -> np.ndarray:
     keep[[0, -1]] = True
     keep[:-1] |= vertical
     keep[1:] |= vertical
-    return waypoints[keep]
+    kept = np.flatnonzero(keep)
+    # A kept segment is vertical when it was one segment of a vertical leg.
+    free = np.array([not (b == a + 1 and vertical[a]) for a, b in itertools.pairwise(kept)])
+    return waypoints[keep], free
 
 
 def own_timing(
-    step: Mapping[str, Any], arm: str, cell: Cell, dt: float = DT, *, direct: bool = False
+    step: Mapping[str, Any],
+    arm: str,
+    cell: Cell,
+    dt: float = DT,
+    *,
+    direct: bool = False,
+    vias: Mapping[int, np.ndarray] | None = None,
+    legs: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]] | None:
     """``arm``'s motion in ``step`` timed alone: (q, qd, qdd) on a ``dt`` grid, events.
 
@@ -102,6 +112,11 @@ def own_timing(
     stands, and their holds at least as long as in the step, at times relative to the
     start. None when the arm does not move in the step, the step has no accelerations
     (``qdd``), or one of its gripper events is not at one of the arm's rests.
+
+    With ``direct``, each free leg (between two vertical legs, or a motion's ends) is one
+    straight joint segment (:func:`_direct`); ``vias`` (free leg's index → (K, 6)
+    waypoints) puts a planned path's inner waypoints on such a leg, and ``legs``, if
+    given, collects each free leg's (start, end) in order (:func:`free_legs`).
     """
     traj = step["trajectory"]
     t = np.asarray(traj["t"], dtype=float)
@@ -125,6 +140,7 @@ def own_timing(
     # after the arm's last motion); a rest without an event of its own (waiting for the
     # other arm) is left out.
     parts, out_events, clock, i, n = [], [], 0.0, 0, len(t)
+    leg_count = 0  # free legs so far (with ``direct``)
     while i < n:
         j = i
         while j < n and moving[j] == moving[i]:
@@ -132,8 +148,18 @@ def own_timing(
         if moving[i]:
             a, b = max(i - 1, 0), min(j, n - 1)
             w = distinct_waypoints(q[sorted({a, b} | {m for m in ends if a < m < b})])
-            if direct:
-                w = _direct(w, cell, arm)
+            if direct and len(w) >= 2:
+                w, free = _direct(w, cell, arm)
+                out = [w[:1]]
+                for k in range(len(w) - 1):
+                    if free[k]:
+                        if legs is not None:
+                            legs.append((w[k], w[k + 1]))
+                        leg_count += 1
+                        if vias and (leg_count - 1) in vias:
+                            out.append(np.asarray(vias[leg_count - 1], dtype=float))
+                    out.append(w[k + 1 : k + 2])
+                w = distinct_waypoints(np.concatenate(out))
             if len(w) >= 2:
                 v = via_velocities(w, limits)
                 parts.append(concatenate(time_segments(w, limits, velocities=v, dt=dt)))
@@ -184,6 +210,9 @@ class Chunk:
         events: its gripper events, ``t`` relative to the chunk's start.
         moves: its moves in the step.
         offset: samples from the step's start to the chunk's start.
+        timing: how it was made: ``planned`` (cut out of the step), ``own`` (re-timed by
+            its arm, :func:`own_chunk_of`), ``direct`` (and its free legs straight) or
+            ``detour`` (some of them re-planned around the other arm).
     """
 
     arm: str
@@ -194,6 +223,7 @@ class Chunk:
     events: list[dict[str, Any]]
     moves: list[dict[str, Any]]
     offset: int
+    timing: str = "planned"
 
     @property
     def n(self) -> int:
@@ -255,24 +285,41 @@ def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
     )
 
 
+def free_legs(step: Mapping[str, Any], arm: str, cell: Cell) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(start, end) joint positions of ``arm``'s free legs in ``step``, in order.
+
+    The legs :func:`own_timing` makes straight with ``direct``, numbered as its ``vias``.
+    """
+    legs: list[tuple[np.ndarray, np.ndarray]] = []
+    own_timing(step, arm, cell, direct=True, legs=legs)
+    return legs
+
+
 def own_chunk_of(
-    step: Mapping[str, Any], arm: str, cell: Cell, *, direct: bool = False
+    step: Mapping[str, Any],
+    arm: str,
+    cell: Cell,
+    *,
+    direct: bool = False,
+    vias: Mapping[int, np.ndarray] | None = None,
+    shorter: bool = True,
 ) -> Chunk | None:
     """``arm``'s chunk of a synchronous step timed by its own limits (:func:`own_timing`).
 
     None when the arm does not move in the step, or when its own timing is not shorter
-    than the chunk as planned (``planned``).
+    than the chunk as planned (``planned``; with ``shorter`` False, any length will do).
     """
     planned = chunk_of(step, arm)
-    timed = own_timing(step, arm, cell, direct=direct) if planned is not None else None
-    if timed is None or len(timed[0]) >= planned.n:
+    timed = own_timing(step, arm, cell, direct=direct, vias=vias) if planned is not None else None
+    if timed is None or (shorter and len(timed[0]) >= planned.n):
         return None
     q, qd, qdd, events = timed
     lim = cell.limits
     if (q < np.asarray(lim.position_min)).any() or (q > np.asarray(lim.position_max)).any():
         return None  # the flowing curve leaves the joint range (the validator's limits)
     events = [{**e, "t": round(math.ceil(e["t"] / DT - 1e-6) * DT, 6)} for e in events]
-    return Chunk(arm, planned.step, q, qd, qdd, events, planned.moves, planned.offset)
+    timing = "detour" if vias else "direct" if direct else "own"
+    return Chunk(arm, planned.step, q, qd, qdd, events, planned.moves, planned.offset, timing)
 
 
 def split_at_grasps(chunk: Chunk) -> list[Chunk]:
@@ -301,6 +348,6 @@ def split_at_grasps(chunk: Chunk) -> list[Chunk]:
         qdd[[0, -1]] = 0.0
         q = chunk.q[a : b + 1]
         parts.append(
-            Chunk(chunk.arm, chunk.step, q, qd, qdd, events, chunk.moves, chunk.offset + a)
+            dataclasses.replace(chunk, q=q, qd=qd, qdd=qdd, events=events, offset=chunk.offset + a)
         )
     return parts

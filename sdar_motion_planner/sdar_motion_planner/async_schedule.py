@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,8 +50,9 @@ from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.geometry import footprint_distance
 from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
 
-from .async_chunks import DT, Chunk, chunk_of, own_chunk_of, split_at_grasps
+from .async_chunks import DT, Chunk, chunk_of, free_legs, own_chunk_of, split_at_grasps
 from .collision import CollisionScene
+from .path_planning import plan_arm_path
 from .validate import (
     ARMS,
     REST_SPEED,
@@ -59,6 +61,7 @@ from .validate import (
     ValidationOptions,
     check_delays,
     check_timeline,
+    set_scene,
     shifted,
 )
 
@@ -69,6 +72,11 @@ RELATED_GAP = 0.03
 SCAN_STEP = 0.25
 # Longest wait [s] tried for a part of a chunk cut at a grasp (the arm holding the object).
 MAX_PART_DELAY = 3.0
+# A detour (:meth:`AsyncScheduler._detour`): how many of the other arm's configurations
+# one free leg is re-planned around at most, and how far [rad] from a free leg a
+# collision may lie to count as on it.
+DETOUR_ROUNDS = 3
+DETOUR_REACH = 0.3
 # How far [s] either arm may run behind the other on its timeline (its gripper confirmed
 # late, a slower speed scaling): every block is checked with each arm this late (plan
 # header ``drift_tolerance_s``; the driver shim's async_timing_tolerance must not exceed
@@ -118,6 +126,14 @@ class _Block:
                 events += [{**e, "t": round(DT * s + e["t"], 6)} for e in c.events]
         events.sort(key=lambda e: (e["t"], ARMS.index(e["arm"])))
         return t, q, qd, qdd, events
+
+
+def _polyline_distance(x: np.ndarray, w: np.ndarray) -> float:
+    """Euclidean distance [rad] from joint positions ``x`` to the polyline ``w`` (K, n)."""
+    a, d = w[:-1], np.diff(w, axis=0)
+    length = np.maximum((d * d).sum(axis=1), 1e-18)
+    u = np.clip(((x - a) * d).sum(axis=1) / length, 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + u[:, None] * d - x, axis=1)))
 
 
 def _samples(step: Mapping[str, Any]) -> int:
@@ -204,6 +220,10 @@ class AsyncScheduler:
 
     def _feasible(self, block: _Block, trial: list[tuple[int, Chunk]]) -> bool:
         """The block with ``trial`` added stays collision-free and robust to late grippers."""
+        return self._violation(block, trial) is None
+
+    def _violation(self, block: _Block, trial: list[tuple[int, Chunk]]) -> PlanViolation | None:
+        """What goes wrong with ``trial`` added to the block (see :meth:`_feasible`), or None."""
         self.checks += 1
         t, q, qd, _, events = block.arrays(trial)
         w0 = min(s for s, _ in trial)
@@ -215,9 +235,9 @@ class AsyncScheduler:
             )  # fmt: skip
             for arm in ARMS:
                 self._check_from(block, *shifted(t, q, events, arm, DRIFT_TOLERANCE), w0, arm)
-        except PlanViolation:
-            return False
-        return True
+        except PlanViolation as err:
+            return err
+        return None
 
     def schedule(self, plan: Mapping[str, Any]) -> dict[str, Any]:
         """The asynchronous plan document of a synchronous, successful ``plan``.
@@ -240,7 +260,7 @@ class AsyncScheduler:
             mixes = self._own_mixes(step, chunks)
             placed = None
             if block.chunks and chunks:
-                placed, earliest = self._place_own(block, mixes)
+                placed, earliest = self._place_own(block, step, mixes)
                 if not earliest:  # the chunks as planned may still end sooner
                     planned = self._place(block, chunks)
                     if placed is None or (planned is not None and _end(planned) < _end(placed)):
@@ -255,6 +275,9 @@ class AsyncScheduler:
                     (p for m in mixes if self._feasible(block, p := [(c.offset, c) for c in m])),
                     None,
                 )
+                if own is None and mixes:
+                    detour = self._detour(block, step, mixes[0])
+                    own = None if detour is None else detour[1]
                 placed = own or [(c.offset, c) for c in chunks]
                 if own is None and placed and not self._feasible(block, placed):
                     # Not robust to a late gripper on its own timelines (e.g. one arm
@@ -279,6 +302,8 @@ class AsyncScheduler:
             "blocks": len(out_steps),
             "schedule_time_s": round(time.perf_counter() - wall, 4),
             "checks": self.checks,
+            # How the chunks on the timelines were made (async_chunks.Chunk.timing).
+            "chunks": dict(sorted(Counter(c.timing for b in blocks for _, c in b.chunks).items())),
         }
         metrics = dict(plan.get("metrics", {}))
         metrics["synchronous_makespan_s"] = metrics.get("makespan_s")
@@ -325,7 +350,7 @@ class AsyncScheduler:
         return list(unique.values())
 
     def _place_own(
-        self, block: _Block, mixes: list[list[Chunk]]
+        self, block: _Block, step: Mapping[str, Any], mixes: list[list[Chunk]]
     ) -> tuple[list[tuple[int, Chunk]] | None, bool]:
         """Starts for a mix of re-timed chunks in ``block`` (or None), and whether at earliest.
 
@@ -334,7 +359,8 @@ class AsyncScheduler:
         mix (both arms re-timed, where both are shorter) with one arm at its earliest and
         the other delayed by
         :data:`SCAN_STEP` at a time (at most until the first has finished), the one that
-        ends first kept, or one arm's chunk in parts (:meth:`_place_split`) where that ends
+        ends first kept, or one arm's free legs re-planned around the other arm
+        (:meth:`_detour`) or its chunk in parts (:meth:`_place_split`) where that ends
         sooner; else the mix that ends first where the planned chunks would start
         synchronously (after the block's end).
         """
@@ -348,15 +374,13 @@ class AsyncScheduler:
             return found[1], True
         if not mixes:
             return None, False
-        split = self._place_split(block, mixes[0])
-        if len(mixes[0]) < 2:
-            return (None if split is None else split[1]), False
-        best, step = None, round(SCAN_STEP / DT)
-        for lead in (0, 1):
+        others = [self._detour(block, step, mixes[0]), self._place_split(block, mixes[0])]
+        best, scan = None, round(SCAN_STEP / DT)
+        for lead in (0, 1) if len(mixes[0]) == 2 else ():
             first, second = mixes[0][lead], mixes[0][1 - lead]
             s0 = self._earliest(block, first)
             s1 = self._earliest(block, second)
-            for s in range(max(s1, s0) + step, s0 + first.n + step, step):
+            for s in range(max(s1, s0) + scan, s0 + first.n + scan, scan):
                 trial = [(s0, first), (s, second)]
                 end = max(s0 + first.n, s + second.n)
                 if best is not None and end >= best[0]:
@@ -364,14 +388,76 @@ class AsyncScheduler:
                 if self._feasible(block, trial):
                     best = (end, trial)
                     break
-        if split is not None and (best is None or split[0] < best[0]):
-            best = split
+        for other in others:
+            if other is not None and (best is None or other[0] < best[0]):
+                best = other
         if best is None:  # after the block's end, the mix that ends first
             trials = [[(block.end() + c.offset, c) for c in mix] for mix in mixes]
             for trial in sorted(trials, key=_end):
                 if self._feasible(block, trial):
                     return trial, False
         return (None if best is None else best[1]), False
+
+    def _state_at(self, block: _Block, trial: list[tuple[int, Chunk]], when: float) -> TableState:
+        """The table (objects, held objects, fingers) at time ``when`` of the block + trial."""
+        t, q, _, _, events = block.arrays(trial)
+        return check_timeline(
+            self.scene, self.instance, self.cell, t, q, [e for e in events if e["t"] < when],
+            block.state, where="schedule", options=self.options, collisions=False,
+        )  # fmt: skip
+
+    def _detour(
+        self, block: _Block, step: Mapping[str, Any], mix: list[Chunk]
+    ) -> tuple[int, list[tuple[int, Chunk]]] | None:
+        """``mix`` at its earliest with one arm's free legs re-planned around the other arm.
+
+        Space-time planning by constraints: the arm's chunk (its free legs straight) is
+        checked at its actual times against the other arm's timed trajectory; where they
+        meet on one of its free legs, that leg is planned again (:func:`.path_planning.
+        plan_arm_path`) clear of the other arm at every configuration where they met so
+        far, up to :data:`DETOUR_ROUNDS` times per leg, then re-timed and checked again.
+        The trial that ends first (over both arms as the one re-planned), with its end.
+        """
+        lim = self.cell.limits
+        best = None
+        for x in mix:
+            arm, ia = x.arm, ARMS.index(x.arm)
+            legs = free_legs(step, arm, self.cell)
+            vias: dict[int, np.ndarray] = {}
+            avoid: dict[int, list[np.ndarray]] = {}
+            for _ in range(DETOUR_ROUNDS * max(1, len(legs))):
+                chunk = own_chunk_of(step, arm, self.cell, direct=True, vias=vias, shorter=False)
+                if chunk is None or not legs:
+                    break
+                trial = [(self._earliest(block, c), c) for c in mix if c is not x]
+                trial.append((self._earliest(block, chunk), chunk))
+                hit = self._violation(block, trial)
+                if hit is None:
+                    if best is None or _end(trial) < best[0]:
+                        best = (_end(trial), trial)
+                    break
+                if hit.q is None:
+                    break
+                here, there = hit.q[6 * ia : 6 * ia + 6], hit.q[6 * (1 - ia) : 6 * (1 - ia) + 6]
+                polylines = [
+                    np.vstack([a, vias.get(j, np.zeros((0, 6))), b])
+                    for j, (a, b) in enumerate(legs)
+                ]
+                dist = [_polyline_distance(here, w) for w in polylines]
+                j = int(np.argmin(dist))
+                if dist[j] > DETOUR_REACH or len(avoid.get(j, [])) >= DETOUR_ROUNDS:
+                    break
+                avoid.setdefault(j, []).append(there)
+                state = self._state_at(block, trial, hit.t)
+                set_scene(self.scene, state.on_table, state.held, state.openings)
+                path = plan_arm_path(
+                    self.scene, ia, legs[j][0], legs[j][1], avoid[j],
+                    lower=lim.position_min, upper=lim.position_max,
+                )  # fmt: skip
+                if path is None:
+                    break
+                vias[j] = path[1:-1]
+        return best
 
     def _place_split(
         self, block: _Block, mix: list[Chunk]

@@ -121,6 +121,57 @@ def plan_path(
     return None
 
 
+def plan_arm_path(
+    scene: CollisionScene,
+    arm: int,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    others: list[np.ndarray],
+    *,
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    resolution: float = TRAJECTORY_CHECK_RESOLUTION,
+    candidates: int = 60,
+) -> npt.NDArray[np.float64] | None:
+    """One arm's waypoints (K, 6) from start to goal, clear of the other arm's ``others``.
+
+    ``arm`` is 0 or 1; ``others`` are configurations (6,) of the other arm, where it will
+    be while this arm moves (the asynchronous scheduler's detours): the path avoids all
+    of them, in the scene (objects, held objects, fingers) as it stands. The direct
+    segment first, else the shortest of ``candidates`` paths through one via point
+    drawn around the segment (at 0.3, 0.6 and 1.0 rad spread) that is clear at
+    ``resolution``; None when neither is. The draw is seeded per query, so a query's
+    answer does not depend on what was planned before in the process (OMPL's random
+    numbers are process-wide and cannot be seeded per query).
+    """
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    mine, theirs = slice(6 * arm, 6 * arm + 6), slice(6 * (1 - arm), 6 * (1 - arm) + 6)
+    others = np.asarray(others, dtype=float).reshape(-1, 6)
+
+    def clear(w: np.ndarray) -> bool:
+        dense = densify(w, resolution)
+        states = np.zeros((len(dense) * len(others), 12))
+        states[:, mine] = np.repeat(dense, len(others), axis=0)
+        states[:, theirs] = np.tile(others, (len(dense), 1))
+        return not scene.in_collision_batch(states).any()
+
+    if not clear(start[None]) or not clear(goal[None]):
+        return None
+    if clear(np.stack([start, goal])):
+        return np.stack([start, goal])
+    rng = np.random.default_rng(0)
+    u = rng.uniform(0.2, 0.8, candidates)
+    spread = np.repeat([0.3, 0.6, 1.0], -(-candidates // 3))[:candidates]
+    vias = start + u[:, None] * (goal - start) + spread[:, None] * rng.normal(size=(candidates, 6))
+    vias = np.clip(vias, lower, upper)
+    length = np.linalg.norm(vias - start, axis=1) + np.linalg.norm(goal - vias, axis=1)
+    for k in np.argsort(length, kind="stable"):
+        w = np.stack([start, vias[k], goal])
+        if clear(w):
+            return w
+    return None
+
+
 def _ompl_path(
     scene: CollisionScene,
     start: np.ndarray,

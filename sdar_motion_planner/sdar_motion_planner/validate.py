@@ -53,10 +53,19 @@ class ValidationOptions:
 
 
 class PlanViolation(Exception):  # noqa: N818 - a violation, as users say it
-    """The first thing wrong with a plan."""
+    """The first thing wrong with a plan.
 
-    def __init__(self, where: str, what: str) -> None:
+    Attributes:
+        t: for a collision, the time [s] on the checked timeline of its first sample
+            (None otherwise).
+        q: the joint positions (12,) [rad] there.
+    """
+
+    def __init__(
+        self, where: str, what: str, *, t: float | None = None, q: np.ndarray | None = None
+    ) -> None:
         super().__init__(f"{where}: {what}")
+        self.t, self.q = t, q
 
 
 def _pose_from_transform(t: np.ndarray) -> Pose2:
@@ -225,7 +234,7 @@ def check_timeline(
         end = len(t) - 1 if event is None else int(np.searchsorted(t, event["t"] - 1e-9))
         end = min(max(end, 0), len(t) - 1)
         if collisions:
-            _set_scene(scene, on_table, held, openings)
+            set_scene(scene, on_table, held, openings)
             _check_segment(
                 scene, q[segment_start : end + 1], t[segment_start : end + 1], o.resolution, where,
                 explain=o.explain,
@@ -435,7 +444,7 @@ def check_delays(
             )  # fmt: skip
 
 
-def _set_scene(scene: CollisionScene, on_table, held, openings) -> None:
+def set_scene(scene: CollisionScene, on_table, held, openings) -> None:
     """Objects on the table, held ones attached; every gripper at its current opening.
 
     A closed gripper stands at the opening of its ``close`` event: the pads stop on the
@@ -469,4 +478,4 @@ def _check_segment(
         bad = dense[int(np.argmax(hits))]
         k = int(np.argmin(np.abs(q - bad).max(axis=1)))
         what = f"collision between {scene.colliding_pairs(bad)[:2]}" if explain else "collision"
-        raise PlanViolation(f"{where}, t={t[k]:.3f} s", what)
+        raise PlanViolation(f"{where}, t={t[k]:.3f} s", what, t=float(t[k]), q=bad)

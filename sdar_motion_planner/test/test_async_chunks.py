@@ -1,6 +1,8 @@
 """Each arm's part of a synchronous step re-timed by its own limits (async_chunks)."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,10 +14,12 @@ from sdar_motion_planner.async_chunks import (
     split_at_grasps,
 )
 from sdar_motion_planner.async_schedule import make_asynchronous
+from sdar_motion_planner.evaluation import Case, case_instance
 from sdar_motion_planner.tamp import plan_instance
 from sdar_motion_planner.validate import REST_SPEED, arm_moving, validate_plan
 from sdar_task_planner.generators import generate
 from sdar_task_planner.grasp_constraints import GraspRoom
+from sdar_task_planner.instance_io import save_instance
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +154,23 @@ def test_a_chunk_cut_at_its_grasps_waits_only_holding_the_object(cell, sync):
                 for p in parts[:-1]:
                     assert p.events and p.events[-1]["action"] == "close"
     assert cut > 0, "no chunk was cut at a grasp"
+
+
+def test_a_free_leg_goes_around_the_other_arms_timed_trajectory(cell, cell_file, tmp_path):
+    """R10-s0 of paper, planned as a user does (``sdar plan --async`` in its own process,
+    so that no earlier planning in this one changes SDAR-M's random draws): where an
+    arm's straight leg meets the other arm at their actual times, the scheduler plans
+    the leg again around the other arm (a detour chunk), and the plan holds at its times,
+    with drift and late grippers."""
+    instance = case_instance(Case("R", 10, 0), cell)
+    path, out = tmp_path / "r10.yaml", tmp_path / "plan.json"
+    save_instance(instance, path)
+    run = [sys.executable, "-c", "import sys; from sdar_motion_planner.cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "--cell", str(cell_file), "plan", "--async",
+           str(path), "--out", str(out)]  # fmt: skip
+    subprocess.run(run, check=True, capture_output=True, timeout=600)
+    doc = json.loads(out.read_text())
+    validate_plan(instance, doc, cell)
+    kinds = doc["timelines"]["chunks"]
+    assert kinds.get("detour", 0) >= 1, kinds
+    assert doc["metrics"]["makespan_s"] < doc["metrics"]["synchronous_makespan_s"]

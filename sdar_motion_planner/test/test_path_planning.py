@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from sdar_motion_planner.collision import CollisionScene
-from sdar_motion_planner.path_planning import PathOptions, densify, plan_path
+from sdar_motion_planner.path_planning import PathOptions, densify, plan_arm_path, plan_path
 from sdar_task_planner.arrangement import ObjectSpec, Pose2, Shape
 
 
@@ -89,3 +89,42 @@ def test_densify_keeps_every_sample_and_adds_states_at_most_resolution_apart():
     piece = out[ends[k] : ends[k + 1] + 1]
     expected = q[k] + np.linspace(0.0, 1.0, steps[k] + 1)[:, None] * (q[k + 1] - q[k])
     assert np.allclose(piece, expected, atol=1e-12)
+
+
+def test_one_arm_goes_around_every_configuration_given_for_the_other(cell):
+    """plan_arm_path: the left arm from a to b, clear of the right arm at each of its
+    given configurations (the asynchronous scheduler's detours); None when the other
+    arm stands where the left must end."""
+    scene = _scene(cell)
+    lo, hi = cell.limits.position_min, cell.limits.position_max
+    rng = np.random.default_rng(5)
+    home = np.concatenate([cell.home, cell.home])
+    found = 0
+    for _ in range(400):
+        q = home + rng.normal(0, 0.6, (3, 12))
+        a, b, right = q[0, :6], q[1, :6], [q[2, 6:], home[6:]]
+        states = [np.concatenate([x, y]) for x in (a, b) for y in right]
+        if scene.in_collision_batch(np.array(states)).any():
+            continue
+        blocked = np.array([np.concatenate([x, right[0]]) for x in densify(np.stack([a, b]))])
+        if not scene.in_collision_batch(blocked).any():
+            continue  # the straight segment is clear: nothing to go around
+        path = plan_arm_path(scene, 0, a, b, right, lower=lo, upper=hi)
+        if path is None:
+            continue
+        found += 1
+        np.testing.assert_allclose(path[0], a)
+        np.testing.assert_allclose(path[-1], b)
+        for y in right:
+            dense = densify(path, 0.02)
+            assert not any(scene.in_collision_exhaustive(np.concatenate([x, y])) for x in dense)
+        # The right arm standing on the left's goal: no path.
+        goal_blocker = next(
+            y for y in home[6:] + rng.normal(0, 0.6, (2000, 6))
+            if scene.in_collision(np.concatenate([b, y]))
+            and not scene.in_collision(np.concatenate([a, y]))
+        )  # fmt: skip
+        assert plan_arm_path(scene, 0, a, b, [goal_blocker], lower=lo, upper=hi) is None
+        if found == 2:
+            break
+    assert found == 2
