@@ -23,11 +23,14 @@ other, or one arm's chunk cut at its grasp and the arm waiting there, holding th
 Else (and, when the re-timed chunks could not go at their earliest, where the planned
 chunks end sooner) the chunks as planned go at their earliest if feasible,
 else as early before the synchronous start as stays feasible (searched from it
-backwards). When none is, or the placement would end later than the step run
-synchronously after the block, the step runs as
+backwards). Where a re-timed chunk meets the other arm on one of its free legs, that
+leg may also be planned again around the other arm's timed trajectory
+(:meth:`AsyncScheduler._detour`). When nothing holds, or the placement would end later
+than the step run synchronously after the block, the step runs as
 planned, synchronously, after both arms have finished: the current *block* ends there
-(both arms at rest, nothing held) and a new one begins. No block, and so no plan, ends
-later than synchronously. A block of several steps is a
+(both arms at rest, nothing held) and a new one begins (its chunks re-timed, or with a
+detour, where that holds). A plan that would come out longer than the synchronous one
+is returned with every step as its own block. A block of several steps is a
 plan step of mode ``asynchronous``: one 12-DoF trajectory on the block's clock with
 each arm's gripper events (the acting arm at rest), its moves in the order they are
 carried out; a block of one step is that step unchanged.
@@ -292,6 +295,16 @@ class AsyncScheduler:
         if block.steps:
             blocks.append(block)
         out_steps = [self._block_step(b, k) for k, b in enumerate(blocks)]
+        synchronous = sum(float(s["trajectory"]["t"][-1]) for s in steps)
+        if sum(float(s["trajectory"]["t"][-1]) for s in out_steps) > synchronous + 1e-6:
+            # Never longer than the plan it was made from (a detour's chunk may be longer
+            # than planned, and a new block's first step need not end as synchronously):
+            # then every step is a block of its own, as planned.
+            blocks = [
+                _Block(q0, block.state, [(c.offset, c) for a in ARMS if (c := chunk_of(s, a))], [s])
+                for s in steps
+            ]
+            out_steps = [self._block_step(b, k) for k, b in enumerate(blocks)]
         doc = dict(plan)
         doc["steps"] = out_steps
         doc["timelines"] = {
@@ -302,8 +315,17 @@ class AsyncScheduler:
             "blocks": len(out_steps),
             "schedule_time_s": round(time.perf_counter() - wall, 4),
             "checks": self.checks,
-            # How the chunks on the timelines were made (async_chunks.Chunk.timing).
-            "chunks": dict(sorted(Counter(c.timing for b in blocks for _, c in b.chunks).items())),
+            # How the chunks on the timelines were made (async_chunks.Chunk.timing; a
+            # block of one step is that step as planned).
+            "chunks": dict(
+                sorted(
+                    Counter(
+                        c.timing if len(b.steps) > 1 else "planned"
+                        for b in blocks
+                        for _, c in b.chunks
+                    ).items()
+                )
+            ),
         }
         metrics = dict(plan.get("metrics", {}))
         metrics["synchronous_makespan_s"] = metrics.get("makespan_s")

@@ -1,11 +1,12 @@
 """Asynchronous plans (sdar-timelines/1): per-arm timelines that hold at their real times."""
 
 import copy
+import dataclasses
 import json
 
 import numpy as np
 import pytest
-from sdar_motion_planner.async_schedule import make_asynchronous
+from sdar_motion_planner.async_schedule import AsyncScheduler, make_asynchronous
 from sdar_motion_planner.tamp import plan_instance
 from sdar_motion_planner.validate import PlanViolation, arm_moving, validate_plan
 from sdar_sim_bridge.replay import replay_plan
@@ -57,6 +58,40 @@ def test_asynchronous_plan_is_valid_shorter_and_really_asynchronous(cell, instan
             assert not arm_moving(qd, e["arm"])[k], "a gripper acts while its own arm moves"
             overlapping += bool(arm_moving(qd, other)[k])
     assert overlapping > 0
+
+
+def test_a_schedule_longer_than_synchronous_gives_the_synchronous_steps(
+    cell, instance, plans, monkeypatch
+):
+    """Whatever the scheduler tries, the plan is never longer than the synchronous one:
+    here the first step's arms are made to wait 20 s before they set off (its block then
+    ends far later than the step itself, and the next step joins that block)."""
+    sync, _ = plans
+    wait = 2000  # samples of 10 ms
+    mixes = AsyncScheduler._own_mixes
+
+    def late(chunk):
+        def pad(x, value):
+            return np.vstack([np.repeat(value, wait, axis=0), x])
+
+        events = [{**e, "t": round(e["t"] + wait * 0.01, 6)} for e in chunk.events]
+        return dataclasses.replace(
+            chunk, q=pad(chunk.q, chunk.q[:1]), qd=pad(chunk.qd, 0 * chunk.qd[:1]),
+            qdd=pad(chunk.qdd, 0 * chunk.qdd[:1]), events=events, timing="own",
+        )  # fmt: skip
+
+    def first_late(self, step, chunks):
+        if step["index"] == 0:
+            return [[late(c) for c in chunks]]
+        return mixes(self, step, chunks)
+
+    monkeypatch.setattr(AsyncScheduler, "_own_mixes", first_late)
+    doc = make_asynchronous(sync, instance, cell)
+    validate_plan(instance, doc, cell)
+    assert doc["metrics"]["makespan_s"] == pytest.approx(sync["metrics"]["makespan_s"], abs=1e-3)
+    assert [s["steps"] for s in doc["steps"]] == [[s["index"]] for s in sync["steps"]]
+    assert doc["timelines"]["chunks"] == {"planned": doc["timelines"]["chunks"]["planned"]}
+    assert [s["trajectory"] for s in doc["steps"]] == [s["trajectory"] for s in sync["steps"]]
 
 
 def test_asynchronous_plan_file_round_trip_and_mesh_replay(cell, instance, plans, tmp_path):
