@@ -14,6 +14,8 @@ from sdar_task_planner.generators import generate
 from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT, read_plan, write_plan
 
+from sdar_motion_planner import async_schedule
+
 
 @pytest.fixture(scope="module")
 def instance(cell):
@@ -63,12 +65,12 @@ def test_asynchronous_plan_is_valid_shorter_and_really_asynchronous(cell, instan
 def test_a_schedule_longer_than_synchronous_gives_the_synchronous_steps(
     cell, instance, plans, monkeypatch
 ):
-    """Whatever the scheduler tries, the plan is never longer than the synchronous one:
-    here the first step's arms are made to wait 20 s before they set off (its block then
-    ends far later than the step itself, and the next step joins that block)."""
+    """Whatever the scheduler's placements, the plan is never longer than the synchronous
+    one: here every arm's part waits 20 s before it sets off and steps may join a block
+    however late they end there; blocks of several steps are built, and the plan comes
+    out as the synchronous steps."""
     sync, _ = plans
     wait = 2000  # samples of 10 ms
-    mixes = AsyncScheduler._own_mixes
 
     def late(chunk):
         def pad(x, value):
@@ -80,17 +82,26 @@ def test_a_schedule_longer_than_synchronous_gives_the_synchronous_steps(
             qdd=pad(chunk.qdd, 0 * chunk.qdd[:1]), events=events, timing="own",
         )  # fmt: skip
 
-    def first_late(self, step, chunks):
-        if step["index"] == 0:
-            return [[late(c) for c in chunks]]
-        return mixes(self, step, chunks)
+    merged = []
+    block_step = AsyncScheduler._block_step
 
-    monkeypatch.setattr(AsyncScheduler, "_own_mixes", first_late)
+    def spy(self, block, index):
+        merged.append(len(block.steps))
+        return block_step(self, block, index)
+
+    monkeypatch.setattr(
+        AsyncScheduler, "_own_mixes", lambda self, step, chunks: [[late(c) for c in chunks]]
+    )
+    for name in ("_detour", "_place"):  # only the late chunks are placed
+        monkeypatch.setattr(AsyncScheduler, name, lambda self, *args: None)
+    monkeypatch.setattr(async_schedule, "_samples", lambda step: 10**9)  # no per-step rule
+    monkeypatch.setattr(AsyncScheduler, "_block_step", spy)
     doc = make_asynchronous(sync, instance, cell)
+    assert max(merged) > 1, "no block of several steps was built"
     validate_plan(instance, doc, cell)
     assert doc["metrics"]["makespan_s"] == pytest.approx(sync["metrics"]["makespan_s"], abs=1e-3)
     assert [s["steps"] for s in doc["steps"]] == [[s["index"]] for s in sync["steps"]]
-    assert doc["timelines"]["chunks"] == {"planned": doc["timelines"]["chunks"]["planned"]}
+    assert set(doc["timelines"]["chunks"]) == {"planned"}
     assert [s["trajectory"] for s in doc["steps"]] == [s["trajectory"] for s in sync["steps"]]
 
 
