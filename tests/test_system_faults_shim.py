@@ -358,6 +358,10 @@ def _program(cell, arm: str, running: bool) -> None:
 
 def test_no_segment_starts_while_a_robot_program_is_stopped(cell):
     _program(cell, "right", False)
+    # The latched False must reach the shim before the goal: sent at once, under the
+    # suite's load the shim could still start and then stop "during the motion" (seen
+    # once, 2026-12-25; the rerun's report named it).
+    spin_while(cell.node, lambda: True, 1.0)
     try:
         before = cell.q()
         result = cell.execute(goal_from(small_motion(before, 0.03, 0.6)))

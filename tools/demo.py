@@ -339,6 +339,7 @@ def _rearrange(instance, plan_file: Path) -> RunOutcome:
     import rclpy
     from rclpy.action import ActionClient
     from sdar_task_planner.conversions import arrangement_to_msg
+    from sensor_msgs.msg import JointState
     from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
 
@@ -354,16 +355,24 @@ def _rearrange(instance, plan_file: Path) -> RunOutcome:
             Arrangement, "/sdar/objects", lambda m: seen.__setitem__("latest", m), 10
         )
         # The recording must cover the run from before the goal: the goal waits until the
-        # recorder subscribes and then until /tf and /sdar/markers are flowing (a slow
-        # simulation start delayed cell_state_publisher's first /tf past the goal).
-        # Two of each: the recorder, matched before, has had the first by the second.
-        flowing = {"/tf": 0, "/sdar/markers": 0}
+        # recorder subscribes and then until every continuous topic is flowing (a slow
+        # simulation start delayed cell_state_publisher's first /tf past the goal). Two
+        # of each: the recorder, matched before, has had the first by the second; of the
+        # 500 Hz /joint_states 0.2 s of them (under the full test suite's load the
+        # recorder's first one came 0.27 s after the goal when two were waited for).
+        needed = {"/tf": 2, "/sdar/markers": 2, "/sdar/objects": 2, "/joint_states": 100}
+        flowing = dict.fromkeys(needed, 0)
 
         def count(topic: str) -> None:
             if ready[0]:
                 flowing[topic] += 1
 
-        for msg_type, topic in ((TFMessage, "/tf"), (MarkerArray, "/sdar/markers")):
+        for msg_type, topic in (
+            (TFMessage, "/tf"),
+            (MarkerArray, "/sdar/markers"),
+            (Arrangement, "/sdar/objects"),
+            (JointState, "/joint_states"),
+        ):
             node.create_subscription(msg_type, topic, lambda _m, t=topic: count(t), 10)
         ready = [False]
 
@@ -376,7 +385,9 @@ def _rearrange(instance, plan_file: Path) -> RunOutcome:
             client.wait_for_server(timeout_sec=NODE_START_TIMEOUT)
             and _spin_until(node, lambda: "latest" in seen, NODE_START_TIMEOUT)
             and _spin_until(node, recorder_ready, NODE_START_TIMEOUT)
-            and _spin_until(node, lambda: min(flowing.values()) >= 2, NODE_START_TIMEOUT)
+            and _spin_until(
+                node, lambda: all(flowing[k] >= n for k, n in needed.items()), NODE_START_TIMEOUT
+            )
         ):
             outcome.error = f"the nodes did not come up (see {OUT}/*.log)"
             return outcome
