@@ -116,7 +116,7 @@ def own_timing(
     With ``direct``, each free leg (between two vertical legs, or a motion's ends) is one
     straight joint segment (:func:`_direct`); ``vias`` (free leg's index → (K, 6)
     waypoints) puts a planned path's inner waypoints on such a leg, and ``legs``, if
-    given, collects each free leg's (start, end) in order (:func:`free_legs`).
+    given, collects each free leg's (start, end) in order, numbered as ``vias``.
     """
     traj = step["trajectory"]
     t = np.asarray(traj["t"], dtype=float)
@@ -285,16 +285,6 @@ def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
     )
 
 
-def free_legs(step: Mapping[str, Any], arm: str, cell: Cell) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(start, end) joint positions of ``arm``'s free legs in ``step``, in order.
-
-    The legs :func:`own_timing` makes straight with ``direct``, numbered as its ``vias``.
-    """
-    legs: list[tuple[np.ndarray, np.ndarray]] = []
-    own_timing(step, arm, cell, direct=True, legs=legs)
-    return legs
-
-
 def own_chunk_of(
     step: Mapping[str, Any],
     arm: str,
@@ -303,14 +293,20 @@ def own_chunk_of(
     direct: bool = False,
     vias: Mapping[int, np.ndarray] | None = None,
     shorter: bool = True,
+    legs: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> Chunk | None:
     """``arm``'s chunk of a synchronous step timed by its own limits (:func:`own_timing`).
 
     None when the arm does not move in the step, or when its own timing is not shorter
     than the chunk as planned (``planned``; with ``shorter`` False, any length will do).
+    ``direct``, ``vias`` and ``legs`` as in :func:`own_timing`.
     """
     planned = chunk_of(step, arm)
-    timed = own_timing(step, arm, cell, direct=direct, vias=vias) if planned is not None else None
+    timed = (
+        own_timing(step, arm, cell, direct=direct, vias=vias, legs=legs)
+        if planned is not None
+        else None
+    )
     if timed is None or (shorter and len(timed[0]) >= planned.n):
         return None
     q, qd, qdd, events = timed

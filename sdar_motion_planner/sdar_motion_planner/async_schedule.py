@@ -53,7 +53,7 @@ from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.geometry import footprint_distance
 from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
 
-from .async_chunks import DT, Chunk, chunk_of, free_legs, own_chunk_of, split_at_grasps
+from .async_chunks import DT, Chunk, chunk_of, own_chunk_of, split_at_grasps
 from .collision import CollisionScene
 from .path_planning import plan_arm_path
 from .validate import (
@@ -444,11 +444,11 @@ class AsyncScheduler:
         best = None
         for x in mix:
             arm, ia = x.arm, ARMS.index(x.arm)
-            legs = free_legs(step, arm, self.cell)
+            legs: list[tuple[np.ndarray, np.ndarray]] = []  # filled by the first timing
+            chunk = own_chunk_of(step, arm, self.cell, direct=True, shorter=False, legs=legs)
             vias: dict[int, np.ndarray] = {}
             avoid: dict[int, list[np.ndarray]] = {}
             for _ in range(DETOUR_ROUNDS * max(1, len(legs))):
-                chunk = own_chunk_of(step, arm, self.cell, direct=True, vias=vias, shorter=False)
                 if chunk is None or not legs:
                     break
                 trial = [(self._earliest(block, c), c) for c in mix if c is not x]
@@ -479,6 +479,7 @@ class AsyncScheduler:
                 if path is None:
                     break
                 vias[j] = path[1:-1]
+                chunk = own_chunk_of(step, arm, self.cell, direct=True, vias=vias, shorter=False)
         return best
 
     def _place_split(
