@@ -6,7 +6,9 @@ State validity comes from a :class:`~.collision.CollisionScene` in whatever stat
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,8 +26,13 @@ _log = logging.getLogger(__name__)
 # every state the checker will check.
 TRAJECTORY_CHECK_RESOLUTION = 0.02
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
-# OMPL's sampler seed is process-wide: fixing it makes one `sdar plan` run reproducible.
-ou.RNG.setSeed(1)
+# OMPL's random numbers come from one process-wide seed generator: every RNG (the
+# planner's state sampler, the path simplifier's) takes its seed from it when it is
+# made. Each query re-seeds it from the query itself (`_query_seed`), so that a query's
+# path does not depend on what was planned before in the process (a long-running
+# motion_planner_node answered the same request differently otherwise), and the lock
+# keeps two threads' queries from drawing from one sequence.
+_OMPL_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,9 +147,8 @@ def plan_arm_path(
     of them, in the scene (objects, held objects, fingers) as it stands. The direct
     segment first, else the shortest of ``candidates`` paths through one via point
     drawn around the segment (at 0.3, 0.6 and 1.0 rad spread) that is clear at
-    ``resolution``; None when neither is. The draw is seeded per query, so a query's
-    answer does not depend on what was planned before in the process (OMPL's random
-    numbers are process-wide and cannot be seeded per query).
+    ``resolution``; None when neither is. The draw has a fixed seed: a query's answer
+    does not depend on what was planned before in the process.
     """
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     mine, theirs = slice(6 * arm, 6 * arm + 6), slice(6 * (1 - arm), 6 * (1 - arm) + 6)
@@ -173,6 +179,36 @@ def plan_arm_path(
 
 
 def _ompl_path(
+    scene: CollisionScene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    lower,
+    upper,
+    options: PathOptions,
+    step: float,
+) -> np.ndarray | None:
+    with _OMPL_LOCK:
+        _reseed(_query_seed(start, goal, step))
+        return _ompl_search(scene, start, goal, lower, upper, options, step)
+
+
+def _query_seed(start: np.ndarray, goal: np.ndarray, step: float) -> int:
+    """A seed (1 .. 2**31 - 1) that is a function of the query's start, goal and step."""
+    key = np.concatenate([start, goal, [step]]).astype(np.float64).tobytes()
+    return int.from_bytes(hashlib.blake2b(key, digest_size=4).digest()) % (2**31 - 1) + 1
+
+
+def _reseed(seed: int) -> None:
+    """Re-seed OMPL's seed generator (its 'already started' error silenced: intended)."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
+        ou.RNG.setSeed(seed)
+    finally:
+        ou.setLogLevel(level)
+
+
+def _ompl_search(
     scene: CollisionScene,
     start: np.ndarray,
     goal: np.ndarray,

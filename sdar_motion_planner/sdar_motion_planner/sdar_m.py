@@ -19,6 +19,7 @@ live in :mod:`.motion_types` and are re-exported here.
 from __future__ import annotations
 
 import functools
+import hashlib
 import logging
 import operator
 import time
@@ -73,12 +74,17 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         cell: Cell,
         objects: Mapping[int, ObjectSpec],
         options: MotionOptions | None = None,
-        rng: np.random.Generator | None = None,
+        seed: int = 0,
     ) -> None:
+        """SDAR-M for ``objects``; ``seed`` seeds the buffer draws.
+
+        Each step's draws are seeded from ``seed`` and the step itself (:meth:`_step_rng`).
+        """
         self.cell = cell
         self.objects = dict(objects)
         self.options = options or MotionOptions()
-        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
         self.scene = CollisionScene(cell, objects, margin=self.options.collision_margin)
         self.lower, self.upper = cell.planning_bounds()
         g = cell.gripper
@@ -137,6 +143,29 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             order += [(i, True) for i in range(len(keeping), len(candidates))]
         return [(i, candidates[i], seq) for i, seq in order]
 
+    def _step_rng(
+        self,
+        task_plan: TaskPlan,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q_start: np.ndarray,
+    ) -> np.random.Generator:
+        """The step's random numbers: a function of the seed and of the step's question.
+
+        The same question gets the same answer whatever was planned before (a
+        motion_planner_node serves many sessions; `sdar plan` and the node's Rearrange
+        ask the same questions), as OMPL's queries are seeded per query.
+        """
+        h = hashlib.blake2b(digest_size=16)
+        h.update(np.asarray(q_start, dtype=np.float64).tobytes())
+        for poses in (current, goal):
+            for oid in sorted(poses):
+                p = poses[oid]
+                h.update(np.array([oid, p.x, p.y, p.theta], dtype=np.float64).tobytes())
+        h.update(repr([candidate_key(c) for c in task_plan.candidates]).encode())
+        h.update(repr(task_plan.keeping).encode())
+        return np.random.default_rng([self.seed, int.from_bytes(h.digest())])
+
     # -- entry point ------------------------------------------------------------------------
     def plan_step(
         self,
@@ -166,6 +195,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         if not task_plan.candidates:
             return StepResult(StepStatus.INVALID_REQUEST, "the task plan has no candidates")
         self.order = task_plan.order
+        self.rng = self._step_rng(task_plan, current, goal, q_start)
         self.buffers = {}
         self.keeping = frozenset(
             candidate_key(c) for c in task_plan.candidates[: task_plan.keeping]

@@ -193,7 +193,7 @@ def plan_instance(
     task_options = task_options or TaskPlannerOptions(
         margin=cell.tabletop.clearance, grasp_room=GraspRoom(cell)
     )
-    planner = MotionPlanner(cell, instance.objects, motion_options, np.random.default_rng(seed))
+    planner = MotionPlanner(cell, instance.objects, motion_options, seed=seed)
     result = plan_only(
         instance,
         task_options,

@@ -170,6 +170,7 @@ def test_in_a_sequential_step_the_idle_arm_retracts_while_the_other_sets_off(cel
     validate_plan(example, doc, cell)
     sequential = [s for s in doc["steps"] if s["mode"] == "sequential"]
     assert sequential
+    moved = 0  # steps whose waiting arm had to move to where it waits
     for step in sequential:
         t = np.asarray(step["trajectory"]["t"])
         qd = np.abs(np.asarray(step["trajectory"]["qd"]))
@@ -177,6 +178,13 @@ def test_in_a_sequential_step_the_idle_arm_retracts_while_the_other_sets_off(cel
         events = step["gripper_events"]
         closes = sorted(e["t"] for e in events if e["action"] == "close")
         first_place = min(e["t"] for e in events if e["action"] == "open" and e["t"] > closes[0])
-        assert both[t < closes[0]].any(), f"step {step['index']}: the other arm retracts first"
+        second = next(e["arm"] for e in events if e["action"] == "close" and e["t"] == closes[-1])
+        waits = slice(0, 6) if second == "left" else slice(6, 12)
+        q = np.asarray(step["trajectory"]["q"])
+        k = int(np.searchsorted(t, closes[0]))
+        if np.abs(q[k, waits] - q[0, waits]).max() > 1e-6:  # not already where it waits
+            moved += 1
+            assert both[t < closes[0]].any(), f"step {step['index']}: the other arm retracts first"
         between = (t > first_place) & (t < closes[-1])
         assert both[between].any(), f"step {step['index']}: the second arm waits for the first"
+    assert moved, "no sequential step had its waiting arm move"

@@ -236,9 +236,7 @@ def test_a_wider_buffer_draw_finds_a_pose_that_keeps_the_order_where_the_nearest
     assert (order[0].object_id, order[0].to_buffer) == (12, True)
     state = order_from_moves(inst.objects, inst.start, inst.goal, order, opts)
     candidate = single_candidates(ArmTask.move(12, to_buffer=True), inst.start, inst.goal)[0]
-    planner = MotionPlanner(
-        cell, inst.objects, MotionOptions(buffer_candidates=1), np.random.default_rng(0)
-    )
+    planner = MotionPlanner(cell, inst.objects, MotionOptions(buffer_candidates=1), seed=0)
     planner.order, planner.keeping, planner.buffers = (
         state,
         frozenset({candidate_key(candidate)}),
