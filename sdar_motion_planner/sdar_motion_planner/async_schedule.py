@@ -294,17 +294,7 @@ class AsyncScheduler:
             block.steps.append(step)
         if block.steps:
             blocks.append(block)
-        out_steps = [self._block_step(b, k) for k, b in enumerate(blocks)]
-        synchronous = sum(float(s["trajectory"]["t"][-1]) for s in steps)
-        if sum(float(s["trajectory"]["t"][-1]) for s in out_steps) > synchronous + 1e-6:
-            # Never longer than the plan it was made from (a detour's chunk may be longer
-            # than planned, and a new block's first step need not end as synchronously):
-            # then every step is a block of its own, as planned.
-            blocks = [
-                _Block(q0, block.state, [(c.offset, c) for a in ARMS if (c := chunk_of(s, a))], [s])
-                for s in steps
-            ]
-            out_steps = [self._block_step(b, k) for k, b in enumerate(blocks)]
+        blocks, out_steps = self._no_longer_than_planned(blocks)
         doc = dict(plan)
         doc["steps"] = out_steps
         doc["timelines"] = {
@@ -315,17 +305,8 @@ class AsyncScheduler:
             "blocks": len(out_steps),
             "schedule_time_s": round(time.perf_counter() - wall, 4),
             "checks": self.checks,
-            # How the chunks on the timelines were made (async_chunks.Chunk.timing; a
-            # block of one step is that step as planned).
-            "chunks": dict(
-                sorted(
-                    Counter(
-                        c.timing if len(b.steps) > 1 else "planned"
-                        for b in blocks
-                        for _, c in b.chunks
-                    ).items()
-                )
-            ),
+            # How the chunks on the timelines were made (async_chunks.Chunk.timing).
+            "chunks": dict(sorted(Counter(c.timing for b in blocks for _, c in b.chunks).items())),
         }
         metrics = dict(plan.get("metrics", {}))
         metrics["synchronous_makespan_s"] = metrics.get("makespan_s")
@@ -333,6 +314,33 @@ class AsyncScheduler:
         metrics["arm_idle_fraction"] = arm_idle_fractions(out_steps)
         doc["metrics"] = metrics
         return doc
+
+    def _no_longer_than_planned(
+        self, blocks: list[_Block]
+    ) -> tuple[list[_Block], list[dict[str, Any]]]:
+        """The blocks and their plan steps, each block no longer than its steps planned.
+
+        A block that would take longer than its synchronous steps one after the other (a
+        detour's chunk may be longer than planned, and a new block's first step need not
+        end as synchronously) is replaced by those steps, each a block of its own: every
+        block starts and ends with both arms at rest where the synchronous plan has them,
+        so the other blocks stand as they are.
+        """
+        kept: list[_Block] = []
+        out: list[dict[str, Any]] = []
+        for block in blocks:
+            planned = sum(float(s["trajectory"]["t"][-1]) for s in block.steps)
+            step = self._block_step(block, len(out))
+            if float(step["trajectory"]["t"][-1]) <= planned + 1e-6:
+                kept.append(block)
+                out.append(step)
+                continue
+            for s in block.steps:
+                chunks = [(c.offset, c) for a in ARMS if (c := chunk_of(s, a))]
+                single = _Block(block.q0, block.state, chunks, [s])
+                kept.append(single)
+                out.append(self._block_step(single, len(out)))
+        return kept, out
 
     def _next_block(self, block: _Block) -> _Block:
         """An empty block starting where ``block`` ends (both arms and every object)."""
@@ -544,7 +552,8 @@ class AsyncScheduler:
         return best
 
     def _block_step(self, block: _Block, index: int) -> dict[str, Any]:
-        if len(block.steps) == 1:
+        if len(block.steps) == 1 and all(c.timing == "planned" for _, c in block.chunks):
+            # The step as planned (a step re-timed per arm is a block of its own timelines).
             return {**block.steps[0], "index": index, "steps": [int(block.steps[0]["index"])]}
         t, q, qd, qdd, events = block.arrays()
         # The n-th grasp of an object by an arm carries out that arm's n-th move of it.

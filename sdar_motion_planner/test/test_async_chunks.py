@@ -157,13 +157,12 @@ def test_a_chunk_cut_at_its_grasps_waits_only_holding_the_object(cell, sync):
 
 
 def test_a_free_leg_goes_around_the_other_arms_timed_trajectory(cell, cell_file, tmp_path):
-    """R10-s0 of paper, planned as a user does (``sdar plan --async`` in its own process,
-    so that no earlier planning in this one changes SDAR-M's random draws): where an
-    arm's straight leg meets the other arm at their actual times, the scheduler plans
+    """M12-s0 of paper, planned as a user does (``sdar plan --async`` on its instance
+    file): where an arm's straight leg meets the other arm at their actual times, the scheduler plans
     the leg again around the other arm (a detour chunk), and the plan holds at its times,
     with drift and late grippers."""
-    instance = case_instance(Case("R", 10, 0), cell)
-    path, out = tmp_path / "r10.yaml", tmp_path / "plan.json"
+    instance = case_instance(Case("M", 12, 0), cell)
+    path, out = tmp_path / "m12.yaml", tmp_path / "plan.json"
     save_instance(instance, path)
     run = [sys.executable, "-c", "import sys; from sdar_motion_planner.cli import main; "
            "sys.exit(main(sys.argv[1:]))", "--cell", str(cell_file), "plan", "--async",

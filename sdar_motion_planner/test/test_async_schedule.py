@@ -62,6 +62,18 @@ def test_asynchronous_plan_is_valid_shorter_and_really_asynchronous(cell, instan
     assert overlapping > 0
 
 
+def test_no_block_takes_longer_than_its_steps_as_planned(plans):
+    """Each block of the asynchronous plan (one step or several) ends no later than its
+    synchronous steps one after the other, and the steps are carried out in order."""
+    sync, doc = plans
+    planned = {s["index"]: float(s["trajectory"]["t"][-1]) for s in sync["steps"]}
+    for block in doc["steps"]:
+        took = float(block["trajectory"]["t"][-1])
+        assert took <= sum(planned[i] for i in block["steps"]) + 1e-6, block["steps"]
+    order = [i for block in doc["steps"] for i in block["steps"]]
+    assert order == sorted(planned)
+
+
 def test_a_schedule_longer_than_synchronous_gives_the_synchronous_steps(
     cell, instance, plans, monkeypatch
 ):
