@@ -167,6 +167,10 @@ def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, m6
     doc = read_plan(tmp_path / "async.json")
     assert any(s["mode"] == "asynchronous" for s in doc["steps"])
     assert res.metrics.makespan_s == pytest.approx(doc["metrics"]["makespan_s"], abs=1e-3)
+    # The file holds the motions that would run: its blocks take the plan's makespan (a
+    # step re-timed per arm is written as its timelines, not as the step it came from).
+    took = sum(float(s["trajectory"]["t"][-1]) for s in doc["steps"])
+    assert took == pytest.approx(doc["metrics"]["makespan_s"], abs=1e-3)
     validate_plan(inst, doc, cell)
 
 

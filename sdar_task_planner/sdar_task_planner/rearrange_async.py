@@ -2,8 +2,8 @@
 
 The session first plans every step against the planner's own world model (as
 PLAN_ONLY does). ``/sdar/schedule_async`` (the motion planner node) turns those steps
-into blocks: several steps as one motion in which each arm follows its own timeline,
-or one step unchanged where that does not hold. In EXECUTE each block runs through
+into blocks: one or several steps as one motion in which each arm follows its own
+timeline, or one step unchanged where that does not hold. In EXECUTE each block runs through
 ``/sdar/execute_motion`` (the shim runs each arm on its own driver) and the table is
 observed after it; a block that leaves an object off its planned pose (beyond the
 execution tolerance) ends the asynchronous part: the rest is planned and executed step
@@ -25,7 +25,7 @@ from .arm_activity import arm_idle_fractions
 from .arrangement import Pose2
 from .conversions import arrangement_to_msg
 from .feasibility import InfeasibleError
-from .plan_format import Move, PlanStep
+from .plan_format import ASYNC_MODE, Move, PlanStep
 from .rearrange_records import motion_from_step
 from .rearrange_worlds import (
     STATUS_CODES,
@@ -122,7 +122,7 @@ async def run_blocks(
         zip(json.loads(response.blocks_json), response.block_steps, strict=True)
     ):
         sources = [steps[i] for i in ids.ids]
-        if len(sources) == 1:  # the step unchanged: its kind, grasps and planning time
+        if data["mode"] != ASYNC_MODE:  # the step unchanged: its kind, grasps, planning time
             block = PlanStep(
                 k, sources[0].mode, list(sources[0].moves), sources[0].plan_time_s,
                 sources[0].kind, {**sources[0].extra, "steps": list(ids.ids)},
