@@ -15,8 +15,12 @@ pytestmark = pytest.mark.system
 
 
 @pytest.fixture(scope="module")
-def m6(tmp_path_factory):
-    """M6-s0 (the quick suite's), planned and made asynchronous: one block, arms overlapping."""
+def s4(tmp_path_factory):
+    """S4-s0 (the paper suite's), planned and made asynchronous: one block, arms overlapping.
+
+    (M6-s0 of quick, used before, has no block of its own timelines once the scheduler
+    keeps SDAR-M's 3 mm clearance.)
+    """
     from sdar_description.cell import load_cell
     from sdar_motion_planner.async_schedule import make_asynchronous
     from sdar_motion_planner.tamp import plan_instance
@@ -25,8 +29,8 @@ def m6(tmp_path_factory):
     from sdar_task_planner.instance_io import save_instance
 
     cell = load_cell(REPO / "config" / "cell.yaml")
-    inst = generate("M", 6, 0, cell.tabletop, room=GraspRoom(cell))
-    path = tmp_path_factory.mktemp("m6") / "m6.yaml"
+    inst = generate("S", 4, 0, cell.tabletop, room=GraspRoom(cell))
+    path = tmp_path_factory.mktemp("s4") / "s4.yaml"
     save_instance(inst, path)
     result = plan_instance(inst, cell, seed=0)
     assert result.success, result.message
@@ -48,9 +52,9 @@ def _overlaps(block) -> int:
     return count
 
 
-def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node, m6):
+def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node, s4):
     """Every block of the plan through the shim on the simulated drivers: objects at goals."""
-    cell, inst, path, doc = m6
+    cell, inst, path, doc = s4
     blocks = [b for b in doc["steps"] if b["mode"] == "asynchronous"]
     assert blocks and sum(_overlaps(b) for b in blocks) > 0
     launch("sdar_sim_bridge", "sim_bridge_node", instance_file=str(path), real_time_factor=2.0)
@@ -77,10 +81,10 @@ def test_shim_runs_an_asynchronous_plan_each_arm_on_its_own(launch, client_node,
             assert err < 0.05, (oid, err)
 
 
-def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_node, m6):
+def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_node, s4):
     from sdar_task_planner.rearrange_records import motion_from_step
 
-    cell, _, path, doc = m6
+    cell, _, path, doc = s4
     # The goal is refused before anything moves: any asynchronous block will do.
     block = next(b for b in doc["steps"] if b["mode"] == "asynchronous")
     motion = motion_from_step(block, cell.joint_names())
@@ -109,7 +113,7 @@ def test_shim_refuses_an_asynchronous_grasp_while_its_arm_moves(launch, client_n
     assert "its own arm at rest" in res.error_string and e["arm"] in res.error_string
 
 
-def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):
+def test_rearrange_executes_asynchronously(launch, client_node, s4, tmp_path):
     """Rearrange EXECUTE with ``asynchronous``: blocks of per-arm timelines, objects at goals."""
     import json
 
@@ -117,7 +121,7 @@ def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):
 
     from sdar_interfaces.action import Rearrange
 
-    _, inst, path, _ = m6
+    _, inst, path, _ = s4
     _start_cell(launch, path)
     _observer(client_node)
     phases: list = []
@@ -143,7 +147,7 @@ def test_rearrange_executes_asynchronously(launch, client_node, m6, tmp_path):
     assert any("asynchronous block" in m for _, m in phases)
 
 
-def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, m6, tmp_path):
+def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, s4, tmp_path):
     """PLAN_ONLY with ``asynchronous``: the plan file holds blocks that sdar validate accepts."""
     from sdar_motion_planner.validate import validate_plan
     from sdar_task_planner.conversions import arrangement_to_msg
@@ -151,7 +155,7 @@ def test_rearrange_plan_only_writes_an_asynchronous_plan(launch, client_node, m6
 
     from sdar_interfaces.action import Rearrange
 
-    cell, inst, _, _ = m6
+    cell, inst, _, _ = s4
     launch("sdar_motion_planner", "motion_planner_node")
     launch("sdar_task_planner", "task_planner_node", service_timeout=120.0)
     goal = Rearrange.Goal(

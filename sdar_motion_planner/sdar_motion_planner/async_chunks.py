@@ -43,6 +43,9 @@ from .validate import ARMS, REST_SPEED
 # Sample period of the asynchronous timelines [s] (the planner's trajectories are
 # sampled at 10 ms).
 DT = 0.01
+# An arm within this [rad] of a configuration in every joint is there: a chunk starts
+# and ends where its step has the arm, well inside the checker's continuity tolerance.
+POSITION_TOL = 1e-5
 # Below this joint speed [rad/s] and acceleration [rad/s²] a sample of the step counts as
 # at rest, and as a segment end (the planner's segments end exactly there).
 _STILL = 1e-6
@@ -243,7 +246,14 @@ def chunk_of(step: Mapping[str, Any], arm: str) -> Chunk | None:
     own = sorted(
         (e for e in step.get("gripper_events", []) if e["arm"] == arm), key=lambda e: e["t"]
     )
-    moving = np.flatnonzero(np.abs(qd).max(axis=1) > REST_SPEED)
+    # Moving: faster than rest, or strictly between where the arm starts and ends (a small
+    # move time-synchronised with the other arm's long one creeps below REST_SPEED for a
+    # second or more: cut there, the chunk ended 1 mrad short of the step's end).
+    active = np.abs(qd).max(axis=1) > REST_SPEED
+    active |= (np.abs(q - q[0]).max(axis=1) > POSITION_TOL) & (
+        np.abs(q - q[-1]).max(axis=1) > POSITION_TOL
+    )
+    moving = np.flatnonzero(active)
     if not len(moving) and not own:
         return None
     first = max(int(moving[0]) - 1, 0) if len(moving) else len(t) - 1

@@ -55,6 +55,7 @@ from sdar_task_planner.plan_format import ASYNC_MODE, TIMELINES_FORMAT
 
 from .async_chunks import DT, Chunk, chunk_of, own_chunk_of, split_at_grasps
 from .collision import CollisionScene
+from .motion_types import MotionOptions
 from .path_planning import plan_arm_path
 from .validate import (
     ARMS,
@@ -156,15 +157,26 @@ class AsyncScheduler:
         instance: the instance the plan solves.
         cell: the cell.
         options: the checker's tolerances (the validator's defaults).
+        margin: clearance [m] every state the scheduler places keeps, as every state
+            SDAR-M plans does (default: SDAR-M's ``collision_margin``). The checker's 0
+            is not enough for motions that run: at 0, a carried object grazed another
+            between two checked states in the mesh replay of R30-s0 (scale), pushed it
+            55 mm, and the later grasp of that object closed on nothing.
     """
 
     def __init__(
-        self, instance: Instance, cell: Cell, options: ValidationOptions | None = None
+        self,
+        instance: Instance,
+        cell: Cell,
+        options: ValidationOptions | None = None,
+        *,
+        margin: float | None = None,
     ) -> None:
         self.instance, self.cell = instance, cell
         # Only the verdicts of the trials count here: collisions are not named.
         self.options = dataclasses.replace(options or ValidationOptions(), explain=False)
-        self.scene = CollisionScene(cell, instance.objects)
+        self.margin = MotionOptions().collision_margin if margin is None else float(margin)
+        self.scene = CollisionScene(cell, instance.objects, margin=self.margin)
         self.checks = 0
 
     def _event_pose(self, event: Mapping[str, Any], moves: list[dict[str, Any]]) -> Pose2:
@@ -583,6 +595,11 @@ class AsyncScheduler:
         }
 
 
-def make_asynchronous(plan: Mapping[str, Any], instance: Instance, cell: Cell) -> dict[str, Any]:
-    """The ``sdar-timelines/1`` version of a synchronous plan (see the module doc)."""
-    return AsyncScheduler(instance, cell).schedule(plan)
+def make_asynchronous(
+    plan: Mapping[str, Any], instance: Instance, cell: Cell, *, margin: float | None = None
+) -> dict[str, Any]:
+    """The ``sdar-timelines/1`` version of a synchronous plan (see the module doc).
+
+    ``margin``: the clearance [m] the scheduled motions keep (:class:`AsyncScheduler`).
+    """
+    return AsyncScheduler(instance, cell, margin=margin).schedule(plan)

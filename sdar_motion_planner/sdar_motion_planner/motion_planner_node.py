@@ -303,7 +303,10 @@ class MotionPlannerNode(Node):
         try:
             with self._lock:
                 doc = make_asynchronous(
-                    plan, Instance("request", "", objects, current, current), self.cell
+                    plan,
+                    Instance("request", "", objects, current, current),
+                    self.cell,
+                    margin=self.options.collision_margin,
                 )
         except Exception as err:  # the node keeps serving whatever a request holds
             self.get_logger().error(f"schedule_async failed: {err!r}")

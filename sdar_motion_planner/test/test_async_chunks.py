@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from sdar_motion_planner.async_chunks import (
     DT,
+    POSITION_TOL,
     chunk_of,
     own_chunk_of,
     own_timing,
@@ -173,3 +174,23 @@ def test_a_free_leg_goes_around_the_other_arms_timed_trajectory(cell, cell_file,
     kinds = doc["timelines"]["chunks"]
     assert kinds.get("detour", 0) >= 1, kinds
     assert doc["metrics"]["makespan_s"] < doc["metrics"]["synchronous_makespan_s"]
+
+
+def test_an_arm_creeping_below_rest_speed_is_cut_where_the_step_leaves_it():
+    """A small move time-synchronised with the other arm's long one creeps below the rest
+    speed for seconds: the arm's chunk still ends where the step leaves the arm (it ended
+    1 mrad short, and the next block did not start where this one ended)."""
+    t = np.round(np.arange(0.0, 2.001, 0.01), 6)
+    q = np.zeros((len(t), 12))
+    u = t / t[-1]
+    q[:, 0] = 0.001 * u  # left: 1 mrad in 2 s (0.0005 rad/s)
+    q[:, 6] = 1.0 * (3 * u**2 - 2 * u**3)  # right: 1 rad, rest to rest
+    qd = np.gradient(q, t, axis=0)
+    qd[[0, -1]] = 0.0
+    step = {"index": 0, "trajectory": {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist()},
+            "gripper_events": [], "moves": []}  # fmt: skip
+    for arm, cols in (("left", slice(0, 6)), ("right", slice(6, 12))):
+        chunk = chunk_of(step, arm)
+        assert chunk is not None, arm
+        assert np.abs(chunk.q[-1] - q[-1, cols]).max() <= POSITION_TOL
+        assert np.abs(chunk.q[0] - q[0, cols]).max() <= POSITION_TOL

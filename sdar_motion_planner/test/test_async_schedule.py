@@ -19,8 +19,9 @@ from sdar_motion_planner import async_schedule
 
 @pytest.fixture(scope="module")
 def instance(cell):
-    # M6-s0 of the quick suite: a sequential step leaves one arm free for a while.
-    return generate("M", 6, 0, cell.tabletop, room=GraspRoom(cell))
+    # S4-s0 of the paper suite: its three steps run as one block (M6-s0 of quick, used
+    # before, has no block once the scheduler keeps SDAR-M's 3 mm clearance).
+    return generate("S", 4, 0, cell.tabletop, room=GraspRoom(cell))
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +61,30 @@ def test_asynchronous_plan_is_valid_shorter_and_really_asynchronous(cell, instan
             assert not arm_moving(qd, e["arm"])[k], "a gripper acts while its own arm moves"
             overlapping += bool(arm_moving(qd, other)[k])
     assert overlapping > 0
+
+
+def test_the_scheduled_motions_keep_the_planners_clearance(cell, monkeypatch):
+    """Every state of the asynchronous plan keeps SDAR-M's collision margin (3 mm), as every
+    state SDAR-M plans does — not only the checker's 0 mm: at 0 a carried object grazed
+    another between two checked states in the mesh replay (R30-s0 of scale), and M6-s0 of
+    quick, scheduled at 0, has a finger tip within 3 mm of an object."""
+    from sdar_motion_planner.collision import CollisionScene
+    from sdar_motion_planner.motion_types import MotionOptions
+
+    from sdar_motion_planner import validate
+
+    instance = generate("M", 6, 0, cell.tabletop, room=GraspRoom(cell))
+    result = plan_instance(instance, cell, seed=0)
+    assert result.success, result.message
+    sync = json.loads(json.dumps(result.document(instance, cell)))
+    doc = make_asynchronous(sync, instance, cell)
+    margin = MotionOptions().collision_margin
+    assert margin > 0
+    monkeypatch.setattr(
+        validate, "CollisionScene", lambda c, objects: CollisionScene(c, objects, margin=margin)
+    )
+    validate_plan(instance, sync, cell)  # SDAR-M's own steps do
+    validate_plan(instance, doc, cell)
 
 
 def test_no_block_takes_longer_than_its_steps_as_planned(plans):
