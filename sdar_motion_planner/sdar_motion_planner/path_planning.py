@@ -178,20 +178,6 @@ def plan_arm_path(
     return None
 
 
-def _ompl_path(
-    scene: CollisionScene,
-    start: np.ndarray,
-    goal: np.ndarray,
-    lower,
-    upper,
-    options: PathOptions,
-    step: float,
-) -> np.ndarray | None:
-    with _OMPL_LOCK:
-        _reseed(_query_seed(start, goal, step))
-        return _ompl_search(scene, start, goal, lower, upper, options, step)
-
-
 def _query_seed(start: np.ndarray, goal: np.ndarray, step: float) -> int:
     """A seed (1 .. 2**31 - 1) that is a function of the query's start, goal and step."""
     key = np.concatenate([start, goal, [step]]).astype(np.float64).tobytes()
@@ -208,7 +194,7 @@ def _reseed(seed: int) -> None:
         ou.setLogLevel(level)
 
 
-def _ompl_search(
+def _ompl_path(
     scene: CollisionScene,
     start: np.ndarray,
     goal: np.ndarray,
@@ -217,53 +203,55 @@ def _ompl_search(
     options: PathOptions,
     step: float,
 ) -> np.ndarray | None:
-    n = len(start)
-    space = ob.RealVectorStateSpace(n)
-    bounds = ob.RealVectorBounds(n)
-    lower, upper = np.asarray(lower), np.asarray(upper)
-    for i in range(n):
-        bounds.setLow(i, float(min(lower[i], start[i], goal[i])))
-        bounds.setHigh(i, float(max(upper[i], start[i], goal[i])))
-    space.setBounds(bounds)
-    setup = og.SimpleSetup(space)
-    buf = np.empty(n)
-    checked = [0]
-
-    def valid(state) -> bool:
-        checked[0] += 1
+    with _OMPL_LOCK:
+        _reseed(_query_seed(start, goal, step))
+        n = len(start)
+        space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
+        lower, upper = np.asarray(lower), np.asarray(upper)
         for i in range(n):
-            buf[i] = state[i]
-        return not scene.in_collision(buf)
+            bounds.setLow(i, float(min(lower[i], start[i], goal[i])))
+            bounds.setHigh(i, float(max(upper[i], start[i], goal[i])))
+        space.setBounds(bounds)
+        setup = og.SimpleSetup(space)
+        buf = np.empty(n)
+        checked = [0]
 
-    setup.setStateValidityChecker(valid)
-    si = setup.getSpaceInformation()
-    si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
-    s, g = space.allocState(), space.allocState()
-    for i in range(n):
-        s[i], g[i] = float(start[i]), float(goal[i])
-    setup.setStartAndGoalStates(s, g)
-    setup.setPlanner(og.RRTConnect(si))
-    budget = ob.plannerOrTerminationCondition(
-        ob.PlannerTerminationCondition(lambda: checked[0] >= options.checks),
-        ob.timedPlannerTerminationCondition(options.timeout),
-    )
-    if not setup.solve(budget) or not setup.haveExactSolutionPath():
-        if checked[0] < options.checks:
-            _log.warning(
-                "OMPL query stopped by its %.1f s guard after %d of %d checks: this "
-                "answer depends on the machine's speed",
-                options.timeout,
-                checked[0],
-                options.checks,
-            )
-        return None
-    path = setup.getSolutionPath()
-    if options.simplify:
-        simplifier = og.PathSimplifier(si)
-        simplifier.reduceVertices(path)
-        simplifier.ropeShortcutPath(path)
-        simplifier.reduceVertices(path)
-    states = path.getStates()
-    out = np.array([[st[i] for i in range(n)] for st in states])
-    out[0], out[-1] = start, goal
-    return out
+        def valid(state) -> bool:
+            checked[0] += 1
+            for i in range(n):
+                buf[i] = state[i]
+            return not scene.in_collision(buf)
+
+        setup.setStateValidityChecker(valid)
+        si = setup.getSpaceInformation()
+        si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
+        s, g = space.allocState(), space.allocState()
+        for i in range(n):
+            s[i], g[i] = float(start[i]), float(goal[i])
+        setup.setStartAndGoalStates(s, g)
+        setup.setPlanner(og.RRTConnect(si))
+        budget = ob.plannerOrTerminationCondition(
+            ob.PlannerTerminationCondition(lambda: checked[0] >= options.checks),
+            ob.timedPlannerTerminationCondition(options.timeout),
+        )
+        if not setup.solve(budget) or not setup.haveExactSolutionPath():
+            if checked[0] < options.checks:
+                _log.warning(
+                    "OMPL query stopped by its %.1f s guard after %d of %d checks: this "
+                    "answer depends on the machine's speed",
+                    options.timeout,
+                    checked[0],
+                    options.checks,
+                )
+            return None
+        path = setup.getSolutionPath()
+        if options.simplify:
+            simplifier = og.PathSimplifier(si)
+            simplifier.reduceVertices(path)
+            simplifier.ropeShortcutPath(path)
+            simplifier.reduceVertices(path)
+        states = path.getStates()
+        out = np.array([[st[i] for i in range(n)] for st in states])
+        out[0], out[-1] = start, goal
+        return out
