@@ -8,8 +8,8 @@ is moved as early as its own previous chunk, the objects and the other arm allow
 - an arm's chunks keep their order; an arm stands still between them;
 - a grasp or release waits until the other arm has let go of that object, or of an
   object whose footprint it touches (and moved on);
-- the two arms' timelines, objects following the grippers, are collision-free at their
-  actual times (:func:`.validate.check_timeline`), with either arm up to
+- the two arms' timelines, objects following the grippers, keep SDAR-M's clearance at
+  their actual times (:func:`.validate.check_timeline`), with either arm up to
   :data:`DRIFT_TOLERANCE` behind the other, and when a gripper is later than that
   (:func:`.validate.check_delays`: the coordination the driver shim keeps).
 
@@ -29,11 +29,12 @@ leg may also be planned again around the other arm's timed trajectory
 than the step run synchronously after the block, the step runs as
 planned, synchronously, after both arms have finished: the current *block* ends there
 (both arms at rest, nothing held) and a new one begins (its chunks re-timed, or with a
-detour, where that holds). A plan that would come out longer than the synchronous one
-is returned with every step as its own block. A block of several steps is a
-plan step of mode ``asynchronous``: one 12-DoF trajectory on the block's clock with
-each arm's gripper events (the acting arm at rest), its moves in the order they are
-carried out; a block of one step is that step unchanged.
+detour, where that holds). A block that would take longer than its steps one after
+the other is replaced by those steps, each a block of its own. A block of several
+steps, or of one step whose chunks were re-timed, is a plan step of mode
+``asynchronous``: one 12-DoF trajectory on the block's clock with each arm's gripper
+events (the acting arm at rest), its moves in the order they are carried out; a block
+of one step as planned is that step unchanged.
 """
 
 from __future__ import annotations
