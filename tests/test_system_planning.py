@@ -148,7 +148,48 @@ def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
     for oid, pose in instance.goal.items():
         assert abs(final[oid].x - pose.x) < 1e-6 and abs(final[oid].y - pose.y) < 1e-6
     doc = json.loads(Path(plan_file).read_text())
-    validate_plan(instance, doc, load_cell(REPO / "config" / "cell.yaml"))
+    cell = load_cell(REPO / "config" / "cell.yaml")
+    validate_plan(instance, doc, cell)
+
+    # A session starts from its own grippers, not from the fingers the node's last
+    # request left: a PlanMotion caller leaves both grippers nearly closed (its start is
+    # in collision, so nothing is planned), and the same goal gives the same plan.
+    task = PlanTask.Request(current=start, goal=goal)
+    task.left_state, task.right_state = _arm_states()
+    other = PlanMotion.Request(
+        task_plan=call_service(client_node, PlanTask, "/sdar/plan_task", task).plan,
+        current=start,
+        goal=goal,
+    )
+    crashed = list(cell.home_q)
+    crashed[1] = crashed[2] = 0.0
+    other.joint_state = JointState(
+        name=[*cell.joint_names(), *cell.gripper_joint_names()],
+        position=[*crashed, 0.04, 0.04],
+    )
+    other.left_state, other.right_state = _arm_states()
+    resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", other)
+    assert resp.status == PlanMotion.Response.START_IN_COLLISION
+    again = tmp_path / "again.json"
+    result = run_action(
+        client_node,
+        Rearrange,
+        "/sdar/rearrange",
+        Rearrange.Goal(
+            goal=goal,
+            start=start,
+            mode=Rearrange.Goal.PLAN_ONLY,
+            plan_file=str(again),
+            allow_fallbacks=True,
+        ),
+        timeout=REARRANGE_TIMEOUT,
+    )
+    assert result.status == Rearrange.Result.SUCCEEDED, result.message
+    redone = json.loads(again.read_text())
+    for step, same in zip(doc["steps"], redone["steps"], strict=True):
+        assert same["moves"] == step["moves"]
+        assert same["gripper_events"] == step["gripper_events"]
+        assert same["trajectory"] == step["trajectory"]
 
     # An infeasible goal is rejected with a message; the node keeps serving.
     bad_goal = arrangements(instance)[1]

@@ -12,5 +12,6 @@ task_planner:
     max_steps: 200
     execution_position_tolerance: 0.01
     execution_angle_tolerance: 0.05
+    execution_joint_tolerance: 0.001
     execution_silence_timeout: 15.0
     observe_settle: 0.3

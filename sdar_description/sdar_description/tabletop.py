@@ -140,3 +140,9 @@ def joint_names(cell: Mapping[str, Any]) -> list[str]:
         for arm in get_key(cell, "arms.names")
         for suffix in get_key(cell, "arms.joint_suffixes")
     ]
+
+
+def gripper_joint_names(cell: Mapping[str, Any]) -> list[str]:
+    """The finger joint of each arm's gripper, left then right (pad travel [m], 0 = open)."""
+    suffix = get_key(cell, "gripper.joint_suffix")
+    return [f"{arm}_{suffix}" for arm in get_key(cell, "arms.names")]

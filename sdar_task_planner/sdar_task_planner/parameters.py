@@ -76,6 +76,16 @@ SPECS: tuple[Spec, ...] = (
         high=1.0,
     ),
     Spec(
+        "execution_joint_tolerance",
+        0.001,
+        "EXECUTE: measured arm joints within this [rad] of where the plan left them count "
+        "as there (the next step is planned from the plan's configuration, so EXECUTE plans "
+        "what PLAN_ONLY plans); beyond, from the measured one. Below the shim's "
+        "start_tolerance.",
+        low=0.0,
+        high=0.05,
+    ),
+    Spec(
         "execution_silence_timeout",
         15.0,
         "EXECUTE: longest time [s, steady clock] without feedback from /sdar/execute_motion.",

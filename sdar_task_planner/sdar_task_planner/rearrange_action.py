@@ -23,7 +23,12 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sdar_description.tabletop import TabletopLimits, cell_summary, joint_names
+from sdar_description.tabletop import (
+    TabletopLimits,
+    cell_summary,
+    gripper_joint_names,
+    joint_names,
+)
 from sensor_msgs.msg import JointState
 
 from sdar_interfaces.action import ExecuteDualArmMotion, Rearrange
@@ -67,6 +72,10 @@ class ExecutionParams:
         position_tolerance: observed drift [m] within which an object counts as where
             the plan put it (open-loop placement leaves a few mm).
         angle_tolerance: the same for yaw [rad].
+        joint_tolerance: measured arm joints within this [rad] (each) of where the plan
+            left them count as there: the next step is planned from the plan's
+            configuration, so that EXECUTE plans what PLAN_ONLY plans (MoveIt's
+            ``allowed_start_tolerance`` plays this part, 0.01 rad by default).
         silence_timeout: longest time [s] without feedback from /sdar/execute_motion.
         observe_settle: how long after the arms stop [s, /joint_states clock] an
             observation must be stamped to be used.
@@ -74,6 +83,7 @@ class ExecutionParams:
 
     position_tolerance: float = 0.01
     angle_tolerance: float = 0.05
+    joint_tolerance: float = 0.001
     silence_timeout: float = 15.0
     observe_settle: float = 0.3
 
@@ -94,6 +104,8 @@ class RearrangeAction:
             execution=ExecutionParams(),
         )
         self.joint_names = joint_names(cell)
+        self.finger_names = gripper_joint_names(cell)
+        self.max_opening = float(cell["gripper"]["max_opening"])
         home = list(cell["arms"]["home"])
         self.home = home + home
         # Every wait that guards against silence runs on the steady clock: with
@@ -156,6 +168,7 @@ class RearrangeAction:
         self.service_timeout, self.observe_timeout = service_timeout, observe_timeout
         self.exec_pos_tol = execution.position_tolerance
         self.exec_angle_tol = execution.angle_tolerance
+        self.exec_joint_tol = execution.joint_tolerance
         self.execution_silence = execution.silence_timeout
         self.observe_settle = execution.observe_settle
 
@@ -223,14 +236,29 @@ class RearrangeAction:
                 return None
             await self._sleep(0.05)
 
-    async def _measured_q(self) -> list[float] | None:
-        """The 12 arm joint positions from /joint_states (None when not all are seen)."""
+    async def _measured_q(self, planned: list[float] | None = None) -> list[float] | None:
+        """The 12 arm joint positions from /joint_states (None when not all are seen).
+
+        With ``planned``: that configuration when every measured joint is within
+        ``execution_joint_tolerance`` of it (the arms stop near, not at, a plan's end;
+        planning from the plan keeps EXECUTE's answers those of PLAN_ONLY).
+        """
         deadline = time.monotonic() + self.observe_timeout
         while not all(j in self.joint_positions for j in self.joint_names):
             if time.monotonic() > deadline:
                 return None
             await self._sleep(0.05)
-        return [self.joint_positions[j] for j in self.joint_names]
+        measured = [self.joint_positions[j] for j in self.joint_names]
+        if planned is not None and all(
+            abs(m - p) <= self.exec_joint_tol for m, p in zip(measured, planned, strict=True)
+        ):
+            return list(planned)
+        return measured
+
+    def _measured_fingers(self) -> list[float] | None:
+        """Both finger joints from /joint_states as last heard (None when a gripper is silent)."""
+        seen = [self.joint_positions.get(j) for j in self.finger_names]
+        return None if None in seen else [float(v) for v in seen]
 
     async def _execute(self, goal_handle) -> Rearrange.Result:
         """Run a goal; one at a time.
@@ -323,7 +351,7 @@ class RearrangeAction:
         else:  # asynchronous: every step planned first, then scheduled (and run) in blocks
             world = PlanOnlyWorld(cancel=lambda: goal_handle.is_cancel_requested)
             if executing:
-                measured = await self._measured_q()
+                measured = await self._measured_q(q_start)
                 if measured is None:
                     return self._result(
                         goal_handle,
@@ -331,6 +359,7 @@ class RearrangeAction:
                         f"no /joint_states for {self.joint_names}",
                     )
                 q_start = measured
+                motion.observed_fingers(self._measured_fingers())
         session = RearrangeSession(
             objects,
             current,

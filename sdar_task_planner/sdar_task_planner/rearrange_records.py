@@ -23,7 +23,8 @@ _MODE_NAMES = {
 _KIND_NAMES = ("single", "independent", "chain", "swap", "cycle", "place")
 
 
-def _seconds(duration) -> float:
+def seconds(duration) -> float:
+    """A builtin_interfaces Duration [s]."""
     return duration.sec + 1e-9 * duration.nanosec
 
 
@@ -51,14 +52,14 @@ def step_from_motion(index: int, motion: DualArmMotion, plan_time_s: float) -> P
     points = motion.trajectory.points
     extra: dict[str, Any] = {
         "trajectory": {
-            "t": [round(_seconds(p.time_from_start), 6) for p in points],
+            "t": [round(seconds(p.time_from_start), 6) for p in points],
             "q": [list(p.positions) for p in points],
             "qd": [list(p.velocities) for p in points],
             "qdd": [list(p.accelerations) for p in points],
         },
         "gripper_events": [
             {
-                "t": round(_seconds(e.time_from_start), 6),
+                "t": round(seconds(e.time_from_start), 6),
                 "arm": e.arm,
                 "action": "close" if e.action == GripperEvent.CLOSE else "open",
                 "object": int(e.object_id),

@@ -22,7 +22,8 @@ from .arrangement import Shape
 from .conversions import arrangement_from_msg, arrangement_to_msg, sub_task_to_msg, task_plan_to_msg
 from .feasibility import InfeasibleError, check_arrangement
 from .observation import reconcile
-from .rearrange_records import step_from_motion
+from .rearrange_records import seconds, step_from_motion
+from .sdar_t import ARMS
 from .session import SUCCESS, StepOutcome, Stop
 
 if TYPE_CHECKING:
@@ -135,6 +136,25 @@ class PlanMotionService:
         self.action, self.goal_handle = action, goal_handle
         self.objects, self.allow_fallbacks = objects, allow_fallbacks
         self.index = self.remaining = 0  # of the step being planned (feedback)
+        # Both finger joints [m] the next step starts from, sent with the arm joints so
+        # that a step's answer never depends on the fingers the node's previous request
+        # left: open at first (as `sdar plan` starts), then where the last planned step
+        # left them, or as observed on /joint_states when the arms run.
+        self.fingers = [0.0, 0.0]
+
+    def observed_fingers(self, fingers: list[float] | None) -> None:
+        """The grippers as /joint_states reports them (None: not reported, keep the plan's)."""
+        if fingers is not None:
+            self.fingers = list(fingers)
+
+    def _planned_fingers(self, motion) -> None:
+        """The finger joints after a planned step: each gripper's last event's opening."""
+        last = {}
+        for event in sorted(motion.gripper_events, key=lambda e: seconds(e.time_from_start)):
+            last[event.arm] = event.opening
+        for i, arm in enumerate(ARMS):
+            if arm in last:
+                self.fingers[i] = 0.5 * (self.action.max_opening - last[arm])
 
     async def plan(self, task_plan, current, goal, q, *, accept, index=0) -> StepOutcome:
         """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING)."""
@@ -155,7 +175,10 @@ class PlanMotionService:
             goal=arrangement_to_msg(self.objects, goal),
             left_state=ArmState(arm="left", object_id=-1),
             right_state=ArmState(arm="right", object_id=-1),
-            joint_state=JointState(name=self.action.joint_names, position=list(q)),
+            joint_state=JointState(
+                name=[*self.action.joint_names, *self.action.finger_names],
+                position=[*q, *self.fingers],
+            ),
             allow_fallbacks=self.allow_fallbacks,
         )
         response = await self.action._call(request)
@@ -178,6 +201,7 @@ class PlanMotionService:
                 motion_time_s=response.motion_time_s,
                 passed=passed,
             )
+        self._planned_fingers(response.motion)
         step = step_from_motion(self.index, response.motion, response.plan_time_s)
         moved = {m.object_id for m in step.moves}
         planned = any(moved == set(c.object_ids) for c in task_plan.candidates)
@@ -208,10 +232,11 @@ class ExecutedWorld:
         return bool(self.goal_handle.is_cancel_requested)
 
     async def joints(self, planned: list[float]) -> list[float] | Stop:
-        """The measured arm joints (the arms end a step near, not at, the plan)."""
-        measured = await self.action._measured_q()
+        """The measured arm joints (the plan's, when they are within the joint tolerance)."""
+        measured = await self.action._measured_q(planned)
         if measured is None:
             return Stop("OBSERVATION_FAILED", f"no /joint_states for {self.action.joint_names}")
+        self.motion.observed_fingers(self.action._measured_fingers())
         return measured
 
     def _feedback(self, outcome: StepOutcome, index: int, phase: int, message: str) -> None:

@@ -78,6 +78,7 @@ class TaskPlannerNode(Node):
             "execution": ExecutionParams(
                 position_tolerance=v["execution_position_tolerance"],
                 angle_tolerance=v["execution_angle_tolerance"],
+                joint_tolerance=v["execution_joint_tolerance"],
                 silence_timeout=v["execution_silence_timeout"],
                 observe_settle=v["observe_settle"],
             ),
