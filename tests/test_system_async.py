@@ -16,10 +16,9 @@ pytestmark = pytest.mark.system
 
 @pytest.fixture(scope="module")
 def s4(tmp_path_factory):
-    """S4-s0 (the paper suite's), planned and made asynchronous: one block, arms overlapping.
+    """S4-s3, planned and made asynchronous: a block of two steps, arms overlapping.
 
-    (M6-s0 of quick, used before, has no block of its own timelines once the scheduler
-    keeps SDAR-M's 3 mm clearance.)
+    (S4-s0, used before, has no block with the draws seeded by the step's question.)
     """
     from sdar_description.cell import load_cell
     from sdar_motion_planner.async_schedule import make_asynchronous
@@ -29,7 +28,7 @@ def s4(tmp_path_factory):
     from sdar_task_planner.instance_io import save_instance
 
     cell = load_cell(REPO / "config" / "cell.yaml")
-    inst = generate("S", 4, 0, cell.tabletop, room=GraspRoom(cell))
+    inst = generate("S", 4, 3, cell.tabletop, room=GraspRoom(cell))
     path = tmp_path_factory.mktemp("s4") / "s4.yaml"
     save_instance(inst, path)
     result = plan_instance(inst, cell, seed=0)

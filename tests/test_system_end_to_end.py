@@ -136,6 +136,25 @@ def test_rearrange_executes_in_simulation(category, n, seed, launch, client_node
     assert plan["format"] == "sdar-plan/1" and plan["success"] is True
     assert len(plan["steps"]) == result.metrics.steps
     assert all("execution" in step for step in plan["steps"])
+    # Executed without a deviation, the run is the plan PLAN_ONLY and `sdar plan` make for
+    # the same table: the arms stopped within execution_joint_tolerance of each plan's end,
+    # and the table's sub-millimetre noise asks SDAR-M the same question.
+    if not any("replanned" in step["execution"] for step in plan["steps"]):
+        from sdar_description.cell import load_cell
+        from sdar_motion_planner.tamp import plan_instance
+
+        preview = plan_instance(inst, load_cell(REPO / "config" / "cell.yaml"))
+        assert len(preview.steps) == len(plan["steps"])
+        for ran, step in zip(plan["steps"], (s.to_dict() for s in preview.steps), strict=True):
+            assert _moves(ran) == _moves(step) and ran["mode"] == step["mode"]
+            a, b = ran["trajectory"], step["trajectory"]
+            assert abs(a["t"][-1] - b["t"][-1]) < 0.01
+            assert max(abs(u - v) for u, v in zip(a["q"][-1], b["q"][-1], strict=True)) < 1e-3
+
+
+def _moves(step: dict) -> list:
+    """Which arm moves which object where, to the millimetre and milliradian."""
+    return [(m["arm"], m["object"], [round(v, 3) for v in m["to"]]) for m in step["moves"]]
 
 
 def test_swap_held_in_both_hands_executes_in_simulation(launch, client_node, tmp_path):

@@ -28,8 +28,9 @@ TRAJECTORY_CHECK_RESOLUTION = 0.02
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 # OMPL's random numbers come from one process-wide seed generator: every RNG (the
 # planner's state sampler, the path simplifier's) takes its seed from it when it is
-# made. Each query re-seeds it from the query itself (`_query_seed`), so that a query's
-# path does not depend on what was planned before in the process (a long-running
+# made. Each query re-seeds it, with the caller's seed (SDAR-M draws one per query from
+# the step's seed) or else from the query itself (`_query_seed`), so that a query's path
+# does not depend on what was planned before in the process (a long-running
 # motion_planner_node answered the same request differently otherwise), and the lock
 # keeps two threads' queries from drawing from one sequence.
 _OMPL_LOCK = threading.Lock()
@@ -105,10 +106,13 @@ def plan_path(
     lower: npt.ArrayLike,
     upper: npt.ArrayLike,
     options: PathOptions | None = None,
+    seed: int | None = None,
 ) -> npt.NDArray[np.float64] | None:
     """Collision-free waypoints (K, 12) from start to goal, or None.
 
-    Start and goal must themselves be valid. The direct segment is tried first.
+    Start and goal must themselves be valid. The direct segment is tried first. ``seed``
+    (1 .. 2**31 - 1) seeds the search; default: a function of start, goal and resolution
+    (any change of them in the last bit is another search).
     """
     options = options or PathOptions()
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
@@ -119,7 +123,7 @@ def plan_path(
     for step in dict.fromkeys(
         (max(options.search_resolution, options.resolution), options.resolution)
     ):
-        path = _ompl_path(scene, start, goal, lower, upper, options, step)
+        path = _ompl_path(scene, start, goal, lower, upper, options, step, seed)
         if path is None:
             return None  # the search itself found none within its budget of checks
         if polyline_free(scene, path, options.resolution):
@@ -202,9 +206,10 @@ def _ompl_path(
     upper,
     options: PathOptions,
     step: float,
+    seed: int | None,
 ) -> np.ndarray | None:
     with _OMPL_LOCK:
-        _reseed(_query_seed(start, goal, step))
+        _reseed(_query_seed(start, goal, step) if seed is None else seed)
         n = len(start)
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)

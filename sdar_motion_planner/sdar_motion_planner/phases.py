@@ -186,7 +186,13 @@ class PhasePlanning(OptionSelection):
                 return path
             return None
         return plan_path(
-            self.scene, qa, qb, lower=self.lower, upper=self.upper, options=self.options.path
+            self.scene,
+            qa,
+            qb,
+            lower=self.lower,
+            upper=self.upper,
+            options=self.options.path,
+            seed=int(self.path_rng.integers(1, 2**31 - 1)),
         )
 
     def _straight_tcp_path(self, qa: np.ndarray, qb: np.ndarray, depth: int = 0) -> np.ndarray:

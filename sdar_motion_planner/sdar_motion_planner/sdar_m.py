@@ -78,13 +78,13 @@ class MotionPlanner(Fallbacks, PhasePlanning):
     ) -> None:
         """SDAR-M for ``objects``; ``seed`` seeds the buffer draws.
 
-        Each step's draws are seeded from ``seed`` and the step itself (:meth:`_step_rng`).
+        Each step's draws are seeded from ``seed`` and the step itself (:meth:`_step_rngs`).
         """
         self.cell = cell
         self.objects = dict(objects)
         self.options = options or MotionOptions()
         self.seed = int(seed)
-        self.rng = np.random.default_rng(self.seed)
+        self.rng, self.path_rng = self._step_rngs(None, {})
         self.scene = CollisionScene(cell, objects, margin=self.options.collision_margin)
         self.lower, self.upper = cell.planning_bounds()
         g = cell.gripper
@@ -143,28 +143,25 @@ class MotionPlanner(Fallbacks, PhasePlanning):
             order += [(i, True) for i in range(len(keeping), len(candidates))]
         return [(i, candidates[i], seq) for i, seq in order]
 
-    def _step_rng(
-        self,
-        task_plan: TaskPlan,
-        current: Mapping[int, Pose2],
-        goal: Mapping[int, Pose2],
-        q_start: np.ndarray,
-    ) -> np.random.Generator:
-        """The step's random numbers: a function of the seed and of the step's question.
+    def _step_rngs(
+        self, task_plan: TaskPlan | None, current: Mapping[int, Pose2]
+    ) -> tuple[np.random.Generator, np.random.Generator]:
+        """The step's random numbers (buffer draws; OMPL seeds): from the seed and the question.
 
         The same question gets the same answer whatever was planned before (a
         motion_planner_node serves many sessions; `sdar plan` and the node's Rearrange
-        ask the same questions), as OMPL's queries are seeded per query.
+        ask the same questions). The question is its discrete part: the objects and the
+        candidates (and how many keep the searched order), not poses or joint values: a
+        table seen with a micrometre of noise, or arms stopped a microradian from the
+        plan, is asked with the same draws and answered with (nearly always) the same plan.
         """
         h = hashlib.blake2b(digest_size=16)
-        h.update(np.asarray(q_start, dtype=np.float64).tobytes())
-        for poses in (current, goal):
-            for oid in sorted(poses):
-                p = poses[oid]
-                h.update(np.array([oid, p.x, p.y, p.theta], dtype=np.float64).tobytes())
-        h.update(repr([candidate_key(c) for c in task_plan.candidates]).encode())
-        h.update(repr(task_plan.keeping).encode())
-        return np.random.default_rng([self.seed, int.from_bytes(h.digest())])
+        h.update(repr(sorted(current)).encode())
+        if task_plan is not None:
+            h.update(repr([candidate_key(c) for c in task_plan.candidates]).encode())
+            h.update(repr(task_plan.keeping).encode())
+        key = int.from_bytes(h.digest())
+        return tuple(np.random.default_rng([self.seed, key, k]) for k in (0, 1))
 
     # -- entry point ------------------------------------------------------------------------
     def plan_step(
@@ -195,7 +192,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         if not task_plan.candidates:
             return StepResult(StepStatus.INVALID_REQUEST, "the task plan has no candidates")
         self.order = task_plan.order
-        self.rng = self._step_rng(task_plan, current, goal, q_start)
+        self.rng, self.path_rng = self._step_rngs(task_plan, current)
         self.buffers = {}
         self.keeping = frozenset(
             candidate_key(c) for c in task_plan.candidates[: task_plan.keeping]

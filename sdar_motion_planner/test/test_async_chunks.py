@@ -158,11 +158,11 @@ def test_a_chunk_cut_at_its_grasps_waits_only_holding_the_object(cell, sync):
 
 
 def test_a_free_leg_goes_around_the_other_arms_timed_trajectory(cell, cell_file, tmp_path):
-    """M12-s0 of paper, planned as a user does (``sdar plan --async`` on its instance
+    """M12-s1 of paper, planned as a user does (``sdar plan --async`` on its instance
     file): where an arm's straight leg meets the other arm at their actual times, the
     scheduler plans the leg again around the other arm (a detour chunk), and the plan
     holds at its times, with drift and late grippers."""
-    instance = case_instance(Case("M", 12, 0), cell)
+    instance = case_instance(Case("M", 12, 1), cell)
     path, out = tmp_path / "m12.yaml", tmp_path / "plan.json"
     save_instance(instance, path)
     run = [sys.executable, "-c", "import sys; from sdar_motion_planner.cli import main; "

@@ -19,9 +19,10 @@ from sdar_motion_planner import async_schedule
 
 @pytest.fixture(scope="module")
 def instance(cell):
-    # S4-s0 of the paper suite: its three steps run as one block (M6-s0 of quick, used
-    # before, has no block once the scheduler keeps SDAR-M's 3 mm clearance).
-    return generate("S", 4, 0, cell.tabletop, room=GraspRoom(cell))
+    # D7-s0 of the paper suite: its five steps run as one block, grippers acting while
+    # the other arm moves (S4-s0, used before, has no block with the draws seeded by the
+    # step's question).
+    return generate("D", 7, 0, cell.tabletop, room=GraspRoom(cell))
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +68,7 @@ def test_the_scheduled_motions_keep_the_planners_clearance(cell, monkeypatch):
     """Every state of the asynchronous plan keeps SDAR-M's collision margin (3 mm), as every
     state SDAR-M plans does — not only the checker's 0 mm: at 0 a carried object grazed
     another between two checked states in the mesh replay (R30-s0 of scale), and M6-s0 of
-    quick, scheduled at 0, has a finger tip within 3 mm of an object."""
+    quick, scheduled at 0, brings the arms within 3 mm of each other."""
     from sdar_motion_planner.collision import CollisionScene
     from sdar_motion_planner.motion_types import MotionOptions
 
