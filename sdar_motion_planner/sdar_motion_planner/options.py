@@ -172,6 +172,7 @@ class OptionSelection(BufferChoice):
                 per_arm[arm] = [None]
                 continue
             oid = task.object_id
+            spare: list[Pose2] = []  # buffers drawn but not offered first
             if task.to_buffer:
                 extra = tuple((self.objects[o], p) for o, p in goal_targets)
                 found = self._buffer_targets(
@@ -189,7 +190,9 @@ class OptionSelection(BufferChoice):
                             f"no buffer for object {oid} keeps the searched order's action count",
                         )
                     targets = keep or targets
-                targets = targets[: self.options.buffer_candidates]
+                chosen = targets[: self.options.buffer_candidates]
+                spare = [t for t in found[0] if not any(t is c for c in chosen)]
+                targets = chosen
             else:
                 targets = [goal[oid]]
                 goal_targets.append((oid, goal[oid]))
@@ -200,6 +203,11 @@ class OptionSelection(BufferChoice):
             opts = self._arm_options(
                 arm, oid, targets, task.to_buffer, current, seeds[arm], neighbours
             )
+            if not opts and spare and self._arm_failure is PassReason.NO_BUFFER:
+                # Every buffer offered takes the fingers' room of each grasp free at the
+                # start: the rest of the draw (only then, so other steps keep their plans;
+                # R40-s0 of scale failed at step 22 for want of it).
+                opts = self._arm_options(arm, oid, spare, True, current, seeds[arm], neighbours)
             if not opts:
                 why = self._arm_failure
                 return [], why, f"object {oid} {_WHY[why]} ({arm} arm)"
