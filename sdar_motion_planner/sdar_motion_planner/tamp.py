@@ -6,14 +6,13 @@ world being the planner's own model.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from sdar_description.cell import Cell
-from sdar_task_planner.accounting import ADDED_PROGRESS, ADDED_SINGLE_ARM, Key, candidate_key
+from sdar_task_planner.accounting import ADDED_SINGLE_ARM, candidate_key
 from sdar_task_planner.arrangement import Instance, Pose2
 from sdar_task_planner.grasp_constraints import GraspRoom
 from sdar_task_planner.plan_format import Move, PlanStep, plan_document
@@ -23,6 +22,7 @@ from sdar_task_planner.session import (
     Accept,
     NextStep,
     StepOutcome,
+    first_accepted,
     plan_only,
 )
 
@@ -113,32 +113,24 @@ class SdarM:
 
         A planned candidate the session would refuse (``accept`` gives a reason: it
         repeats an arrangement or moves an object buffer to buffer without progress)
-        is dropped and the rest are planned again; when every one is refused, the
-        first refused step is returned and the session makes room.
+        is dropped and the rest are planned again (:func:`first_accepted`); when every
+        one is refused, the first refused step is returned and the session makes room.
+        The finger openings SDAR-M keeps are those of the steps the session took.
         """
-        first: tuple[StepOutcome, dict[str, float]] | None = None
-        passed: dict[Key, str] = {}  # over every try: why each candidate was passed over
-        while True:
-            openings = dict(self.planner.openings)  # a planned step sets them
-            outcome = self._plan_once(task_plan, current, goal, q)
-            for key, why in outcome.passed.items():
-                passed.setdefault(key, why)
-            outcome.passed = passed
-            if outcome.ok and accept(outcome) is None:
-                return outcome
-            if outcome.ok and first is None:
-                first = outcome, dict(self.planner.openings)
+
+        async def once(plan: TaskPlan) -> StepOutcome:
+            openings = dict(self.planner.openings)
+            outcome = self._plan_once(plan, current, goal, q)
+            outcome.grippers = dict(self.planner.openings)  # a planned step sets them
             self.planner.openings = openings
-            at = outcome.payload.candidate_index if outcome.ok else len(task_plan.candidates)
-            if at < len(task_plan.candidates):
-                passed.setdefault(candidate_key(task_plan.candidates[at]), ADDED_PROGRESS)
-            rest = task_plan.candidates[:at] + task_plan.candidates[at + 1 :]
-            if at >= len(task_plan.candidates) or not rest:
-                if first is None:
-                    return outcome
-                self.planner.openings = first[1]
-                return first[0]
-            task_plan = dataclasses.replace(task_plan, candidates=rest)
+            return outcome
+
+        return await first_accepted(once, task_plan, accept)
+
+    def taken(self, outcome: StepOutcome) -> None:
+        """The next step starts with the fingers where this one left them."""
+        if outcome.grippers is not None:
+            self.planner.openings = dict(outcome.grippers)
 
     def _plan_once(
         self,
@@ -171,6 +163,7 @@ class SdarM:
             added=added,
             passed=passed,
             payload=result,
+            candidate=result.candidate_index,
         )
 
 

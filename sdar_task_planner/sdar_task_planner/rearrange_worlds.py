@@ -24,7 +24,7 @@ from .feasibility import InfeasibleError, check_arrangement
 from .observation import reconcile
 from .rearrange_records import seconds, step_from_motion
 from .sdar_t import ARMS
-from .session import SUCCESS, StepOutcome, Stop
+from .session import SUCCESS, StepOutcome, Stop, first_accepted
 
 if TYPE_CHECKING:
     from .rearrange_action import RearrangeAction
@@ -138,8 +138,8 @@ class PlanMotionService:
         self.index = self.remaining = 0  # of the step being planned (feedback)
         # Both finger joints [m] the next step starts from, sent with the arm joints so
         # that a step's answer never depends on the fingers the node's previous request
-        # left: open at first (as `sdar plan` starts), then where the last planned step
-        # left them, or as observed on /joint_states when the arms run.
+        # left: open at first (as `sdar plan` starts), then where the last step the
+        # session took left them, or as observed on /joint_states when the arms run.
         self.fingers = [0.0, 0.0]
 
     def observed_fingers(self, fingers: list[float] | None) -> None:
@@ -147,17 +147,27 @@ class PlanMotionService:
         if fingers is not None:
             self.fingers = list(fingers)
 
-    def _planned_fingers(self, motion) -> None:
+    def taken(self, outcome: StepOutcome) -> None:
+        """The session takes the step: the next one starts with its fingers."""
+        if outcome.grippers is not None:
+            self.fingers = list(outcome.grippers)
+
+    def _planned_fingers(self, motion) -> list[float]:
         """The finger joints after a planned step: each gripper's last event's opening."""
         last = {}
         for event in sorted(motion.gripper_events, key=lambda e: seconds(e.time_from_start)):
             last[event.arm] = event.opening
-        for i, arm in enumerate(ARMS):
-            if arm in last:
-                self.fingers[i] = 0.5 * (self.action.max_opening - last[arm])
+        return [
+            0.5 * (self.action.max_opening - last[arm]) if arm in last else travel
+            for arm, travel in zip(ARMS, self.fingers, strict=True)
+        ]
 
     async def plan(self, task_plan, current, goal, q, *, accept, index=0) -> StepOutcome:
-        """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING)."""
+        """One step planned by SDAR-M over DDS (feedback: MOTION_PLANNING).
+
+        A planned candidate the session would refuse is dropped and the rest are asked
+        for again, as `sdar plan` does (:func:`~.session.first_accepted`).
+        """
         self.index = index
         self.remaining = remaining = len(task_plan.graph.nodes) if task_plan.graph else 0
         self.goal_handle.publish_feedback(
@@ -169,6 +179,11 @@ class PlanMotionService:
                 message=f"{len(task_plan.candidates)} candidate(s)",
             )
         )
+        return await first_accepted(
+            lambda plan: self._plan_once(plan, current, goal, q), task_plan, accept
+        )
+
+    async def _plan_once(self, task_plan, current, goal, q) -> StepOutcome:
         request = PlanMotion.Request(
             task_plan=task_plan_to_msg(task_plan),
             current=arrangement_to_msg(self.objects, current),
@@ -201,7 +216,6 @@ class PlanMotionService:
                 motion_time_s=response.motion_time_s,
                 passed=passed,
             )
-        self._planned_fingers(response.motion)
         step = step_from_motion(self.index, response.motion, response.plan_time_s)
         moved = {m.object_id for m in step.moves}
         planned = any(moved == set(c.object_ids) for c in task_plan.candidates)
@@ -214,6 +228,8 @@ class PlanMotionService:
             added=None if planned else ADDED_SINGLE_ARM,
             passed=passed,
             payload=response,
+            candidate=response.chosen_candidate,
+            grippers=self._planned_fingers(response.motion),
         )
 
 

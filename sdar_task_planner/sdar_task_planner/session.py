@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable, Coroutine, Mapping
+from collections.abc import Awaitable, Callable, Coroutine, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -39,6 +39,7 @@ from .accounting import (
     ADDED_PROGRESS,
     ActionLedger,
     Key,
+    candidate_key,
     moves_key,
 )
 from .arm_activity import arm_idle_fractions
@@ -82,6 +83,9 @@ class StepOutcome:
             :func:`~.accounting.candidate_key` → one of ``PASS_REASONS``).
         payload: the motion layer's own form of the step, for the world to execute.
         rescued_for: a make-room step's stuck objects (whose way it clears).
+        candidate: index of the task plan's candidate planned (-1: unknown).
+        grippers: the motion layer's gripper state after the step, set in the layer
+            only when the session takes the step (:meth:`MotionLayer.taken`).
     """
 
     status: str
@@ -94,6 +98,8 @@ class StepOutcome:
     passed: dict[Key, str] = field(default_factory=dict)
     payload: Any = None
     rescued_for: tuple[int, ...] = ()
+    candidate: int = -1
+    grippers: Any = None
 
     @property
     def ok(self) -> bool:
@@ -132,9 +138,44 @@ class MotionLayer(Protocol):
         """One planned step (``index``: the step's number in the session).
 
         ``accept(outcome)`` says why the session would refuse a step (None: progress); a
-        layer with several realisations may use it to choose.
+        layer with several realisations may use it to choose. Planning leaves the layer's
+        state (the grippers) as it was: a step counts once the session takes it.
         """
         ...
+
+    def taken(self, outcome: StepOutcome) -> None:
+        """The session takes ``outcome``'s step: the next one starts from its end."""
+        ...
+
+
+PlanOnce = Callable[[TaskPlan], Awaitable[StepOutcome]]
+
+
+async def first_accepted(plan_once: PlanOnce, task_plan: TaskPlan, accept: Accept) -> StepOutcome:
+    """The first planned step of ``task_plan`` the session accepts, else the first refused.
+
+    A planned candidate the session would refuse is dropped and the rest are planned
+    again; when every one is refused, the first refused step is returned (the session
+    makes room). The outcome's ``passed`` gathers every try's pass-over reasons.
+    """
+    first: StepOutcome | None = None
+    passed: dict[Key, str] = {}
+    while True:
+        outcome = await plan_once(task_plan)
+        for key, why in outcome.passed.items():
+            passed.setdefault(key, why)
+        outcome.passed = passed
+        if outcome.ok and accept(outcome) is None:
+            return outcome
+        if outcome.ok and first is None:
+            first = outcome
+        at = outcome.candidate if outcome.ok else len(task_plan.candidates)
+        if 0 <= at < len(task_plan.candidates):
+            passed.setdefault(candidate_key(task_plan.candidates[at]), ADDED_PROGRESS)
+        rest = task_plan.candidates[:at] + task_plan.candidates[at + 1 :] if at >= 0 else ()
+        if not 0 <= at < len(task_plan.candidates) or not rest:
+            return outcome if first is None else first
+        task_plan = dataclasses.replace(task_plan, candidates=rest)
 
 
 @dataclass(frozen=True, slots=True)
@@ -391,6 +432,7 @@ class RearrangeSession:
                 outcome.passed,
             )
             step.index = index
+            self.motion.taken(outcome)
             failure = await self.world.execute(outcome, index)
             steps.append(step)
             if self.on_step is not None:

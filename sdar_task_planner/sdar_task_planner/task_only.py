@@ -168,6 +168,9 @@ class SymbolicMotion:
             return first
         return StepOutcome("PLANNING_FAILED", "no free buffer for any candidate")
 
+    def taken(self, outcome: StepOutcome) -> None:
+        """Nothing to carry over: the arms and grippers are not modelled."""
+
 
 def plan_task_only(
     instance: Instance,

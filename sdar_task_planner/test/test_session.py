@@ -255,3 +255,75 @@ def test_an_object_seen_off_its_goal_is_placed_again_not_refused_as_a_repeat(cel
     assert [m.object_id for m in result.steps[-1].moves] == [world.turned]
     for oid, pose in result.final.items():
         assert pose.close_to(instance.goal[oid], position_tol=1e-9, angle_tol=1e-9)
+
+
+def test_a_refused_candidate_is_dropped_and_the_rest_planned_again():
+    """`first_accepted` (sdar plan and Rearrange over DDS alike): the step the session
+    accepts is taken; when every planned one is refused, the first refused comes back."""
+    from sdar_task_planner.accounting import ADDED_PROGRESS, candidate_key
+    from sdar_task_planner.plan_format import Move, PlanStep
+    from sdar_task_planner.sdar_t import ArmTask, GripperAction, SubTask, SubTaskKind, TaskPlan
+    from sdar_task_planner.session import SUCCESS, StepOutcome, first_accepted, run_sync
+
+    def single(oid: int) -> SubTask:
+        return SubTask(SubTaskKind.SINGLE, ArmTask.move(oid), ArmTask.retract())
+
+    asked = []
+
+    async def plan_once(plan):  # plans the first candidate it is given
+        oid = plan.candidates[0].left.object_id
+        asked.append(oid)
+        move = Move("left", oid, Pose2(0, 0, 0), Pose2(0.1, 0, 0), False)
+        return StepOutcome(SUCCESS, step=PlanStep(0, "synchronous", [move]), candidate=0)
+
+    plan = TaskPlan(
+        tuple(single(i) for i in (3, 4, 5)), GripperAction.CLOSE, GripperAction.NONE, False
+    )
+    refuse = {3, 4}
+    out = run_sync(
+        first_accepted(
+            plan_once, plan, lambda o: "repeat" if o.step.moves[0].object_id in refuse else None
+        )
+    )
+    assert asked == [3, 4, 5] and out.step.moves[0].object_id == 5
+    assert out.passed == {
+        candidate_key(single(3)): ADDED_PROGRESS,
+        candidate_key(single(4)): ADDED_PROGRESS,
+    }
+    asked.clear()
+    out = run_sync(first_accepted(plan_once, plan, lambda o: "repeat"))
+    assert asked == [3, 4, 5] and out.step.moves[0].object_id == 3
+
+
+class _CountsTaken(_NeedsOneOutOfTheWay):
+    """Records the outcomes the session takes (a rescue is planned after a failure)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.planned, self.taken_steps = [], []
+
+    async def plan(self, task_plan, current, goal, q, **kw):
+        outcome = await super().plan(task_plan, current, goal, q, **kw)
+        outcome.grippers = len(self.planned)
+        self.planned.append(outcome)
+        return outcome
+
+    def taken(self, outcome):
+        self.taken_steps.append(outcome.step)
+
+
+def test_only_the_steps_the_session_takes_carry_over(cell, options):
+    """The motion layer hears of every step the session takes, and of no other: a failed
+    or refused plan's end (its grippers) never starts the next step."""
+    objects = {0: _box(0), 1: _box(1)}
+    start = {0: Pose2(0.0, 0.0, 0.0), 1: Pose2(0.075, 0.0, 0.0)}
+    goal = {0: Pose2(-0.15, 0.15, 0.0), 1: Pose2(0.15, -0.15, 0.0)}
+    motion = _CountsTaken(
+        cell.tabletop, np.random.default_rng(0), options.grasp_room, objects, start=start
+    )
+    result = run_sync(
+        RearrangeSession(objects, start, goal, options, motion, q_start=[0.0] * 12).run()
+    )
+    assert result.success, result.message
+    assert motion.taken_steps == result.steps
+    assert len(motion.planned) > len(result.steps)  # the failed first try was not taken
