@@ -110,7 +110,8 @@ class BufferChoice(PlannerState):
         draw (:data:`WIDER_DRAW` times ``buffer_candidates``, the nearest of another 400
         positions) is checked for poses that do. Once per step for a candidate's objects:
         the candidate with the arms the other way round, and the second pass over a
-        candidate, take the same poses. None when no buffer is free.
+        candidate, take the same poses. None when no buffer is free. In a failed step's
+        second try (:attr:`spare_buffers`) a wider draw follows the nearest.
         """
         key = (candidate_key(candidate), oid)
         if key in self.buffers:
@@ -136,6 +137,8 @@ class BufferChoice(PlannerState):
         found = None
         if targets:
             targets = self._regraspable(oid, targets, remaining, extra, goal)
+            if self.spare_buffers:  # a failed step's second try: a wider draw behind
+                targets += self._regraspable(oid, draw(WIDER_DRAW * n), remaining, extra, goal)
             keep = self._keeping_order(candidate, oid, targets)
             if keep == []:
                 wider = self._regraspable(oid, draw(WIDER_DRAW * n), remaining, extra, goal)

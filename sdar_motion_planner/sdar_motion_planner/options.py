@@ -203,10 +203,14 @@ class OptionSelection(BufferChoice):
             opts = self._arm_options(
                 arm, oid, targets, task.to_buffer, current, seeds[arm], neighbours
             )
-            if not opts and spare and self._arm_failure is PassReason.NO_BUFFER:
+            if (
+                not opts
+                and spare
+                and self.spare_buffers
+                and self._arm_failure is PassReason.NO_BUFFER
+            ):
                 # Every buffer offered takes the fingers' room of each grasp free at the
-                # start: the rest of the draw (only then, so other steps keep their plans;
-                # R40-s0 of scale failed at step 22 for want of it).
+                # start: the rest of the draw, when nothing else plans (see plan_step).
                 opts = self._arm_options(arm, oid, spare, True, current, seeds[arm], neighbours)
             if not opts:
                 why = self._arm_failure

@@ -29,7 +29,7 @@ class PlannerState:
         cell: the cell.
         objects: every object's shape, by id.
         options: SDAR-M options.
-        rng: the one generator buffers are sampled with.
+        rng: the one generator buffers are sampled with; path_rng: OMPL's seeds.
         scene: collision scene, set per check by :meth:`_scene_state`.
         lower, upper: joint bounds (12,) [rad] for path planning.
         openings: finger opening [m] each gripper was last left at.
@@ -37,12 +37,15 @@ class PlannerState:
             ``keeping``: the candidates that follow it (their keys).
         buffers: the buffer poses found for the step being planned, per candidate's
             objects and buffered object (:meth:`~.buffer_choice.BufferChoice._buffer_targets`).
+        spare_buffers: offer the rest of each buffer draw too (a failed step's second try).
     """
 
     cell: Cell
     objects: dict[int, ObjectSpec]
     options: MotionOptions
     rng: np.random.Generator
+    path_rng: np.random.Generator
+    spare_buffers: bool
     scene: CollisionScene
     lower: npt.NDArray[np.float64]
     upper: npt.NDArray[np.float64]

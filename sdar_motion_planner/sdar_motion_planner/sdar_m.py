@@ -85,6 +85,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
         self.options = options or MotionOptions()
         self.seed = int(seed)
         self.rng, self.path_rng = self._step_rngs(None, {})
+        self.spare_buffers = self._short_of_buffers = False  # see plan_step
         self.scene = CollisionScene(cell, objects, margin=self.options.collision_margin)
         self.lower, self.upper = cell.planning_bounds()
         g = cell.gripper
@@ -173,12 +174,39 @@ class MotionPlanner(Fallbacks, PhasePlanning):
     ) -> StepResult:
         """Choose and plan one candidate of ``task_plan`` (both arms TO_START).
 
+        When no candidate can be planned and some failed for want of a buffer (every
+        buffer offered takes the fingers' room of each grasp free at the start), the step
+        is planned once more with the rest of each draw offered too
+        (:attr:`spare_buffers`; R40-s0 of scale failed at step 22 for want of it). Only
+        then: a step that plans keeps its plan.
+
         Args:
             task_plan: SDAR-T's candidates, best first.
             current: poses of every object on the table.
             goal: goal poses (buffers avoid the goals of unfinished objects).
             q_start: current 12 joint positions [rad], left then right.
         """
+        self.spare_buffers = self._short_of_buffers = False
+        result = self._plan_step(task_plan, current, goal, q_start)
+        if result.status is StepStatus.PLANNING_FAILED and self._short_of_buffers:
+            self.spare_buffers = True
+            try:
+                again = self._plan_step(task_plan, current, goal, q_start)
+            finally:
+                self.spare_buffers = False
+            again.plan_time_s += result.plan_time_s
+            again.ik_time_s += result.ik_time_s
+            again.motion_time_s += result.motion_time_s
+            result = again
+        return result
+
+    def _plan_step(
+        self,
+        task_plan: TaskPlan,
+        current: Mapping[int, Pose2],
+        goal: Mapping[int, Pose2],
+        q_start: npt.ArrayLike,
+    ) -> StepResult:
         t_all = time.perf_counter()
         q_start = np.asarray(q_start, dtype=float)
         if q_start.shape != (12,) or not np.all(np.isfinite(q_start)):
@@ -258,6 +286,7 @@ class MotionPlanner(Fallbacks, PhasePlanning):
                 (None, f"candidate {index} {candidate.object_ids}: motion planning failed")
             )
         _log.debug("no candidate could be planned: %s", reasons)
+        self._short_of_buffers = any(code is PassReason.NO_BUFFER for code, _ in reasons)
         status = (
             StepStatus.NO_FEASIBLE_GRASP
             if all(code not in (None, PassReason.NO_BUFFER) for code, _ in reasons)
