@@ -112,17 +112,9 @@ def test_plan_motion_between_two_processes(launch, client_node):
     assert "collision" in resp.message and "left_" in resp.message
 
 
-def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
-    from sdar_description.cell import load_cell
-    from sdar_motion_planner.validate import validate_plan
-
-    launch("sdar_task_planner", "task_planner_node", output_dir=str(tmp_path))
-    launch("sdar_motion_planner", "motion_planner_node")
-    instance = running_example()
-    start, goal = arrangements(instance)
-    plan_file = tmp_path / "example.json"
-    feedback = []
-    result = run_action(
+def _plan_only(client_node, start, goal, plan_file, feedback=None):
+    """A PLAN_ONLY Rearrange goal with fallbacks, its plan written to ``plan_file``."""
+    return run_action(
         client_node,
         Rearrange,
         "/sdar/rearrange",
@@ -134,8 +126,21 @@ def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
             allow_fallbacks=True,
         ),
         timeout=REARRANGE_TIMEOUT,
-        feedback=lambda f: feedback.append(f),
+        feedback=feedback,
     )
+
+
+def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
+    from sdar_description.cell import load_cell
+    from sdar_motion_planner.validate import validate_plan
+
+    launch("sdar_task_planner", "task_planner_node", output_dir=str(tmp_path))
+    launch("sdar_motion_planner", "motion_planner_node")
+    instance = running_example()
+    start, goal = arrangements(instance)
+    plan_file = tmp_path / "example.json"
+    feedback = []
+    result = _plan_only(client_node, start, goal, plan_file, feedback=feedback.append)
     assert result.status == Rearrange.Result.SUCCEEDED, result.message
     m = result.metrics
     assert m.steps == m.step_lower_bound == 5
@@ -171,19 +176,7 @@ def test_rearrange_plan_only_writes_a_valid_plan(launch, client_node, tmp_path):
     resp = call_service(client_node, PlanMotion, "/sdar/plan_motion", other)
     assert resp.status == PlanMotion.Response.START_IN_COLLISION
     again = tmp_path / "again.json"
-    result = run_action(
-        client_node,
-        Rearrange,
-        "/sdar/rearrange",
-        Rearrange.Goal(
-            goal=goal,
-            start=start,
-            mode=Rearrange.Goal.PLAN_ONLY,
-            plan_file=str(again),
-            allow_fallbacks=True,
-        ),
-        timeout=REARRANGE_TIMEOUT,
-    )
+    result = _plan_only(client_node, start, goal, again)
     assert result.status == Rearrange.Result.SUCCEEDED, result.message
     redone = json.loads(again.read_text())
     for step, same in zip(doc["steps"], redone["steps"], strict=True):

@@ -169,12 +169,13 @@ async def first_accepted(plan_once: PlanOnce, task_plan: TaskPlan, accept: Accep
             return outcome
         if outcome.ok and first is None:
             first = outcome
-        at = outcome.candidate if outcome.ok else len(task_plan.candidates)
-        if 0 <= at < len(task_plan.candidates):
-            passed.setdefault(candidate_key(task_plan.candidates[at]), ADDED_PROGRESS)
-        rest = task_plan.candidates[:at] + task_plan.candidates[at + 1 :] if at >= 0 else ()
-        if not 0 <= at < len(task_plan.candidates) or not rest:
+        at = outcome.candidate if outcome.ok else -1
+        if not 0 <= at < len(task_plan.candidates):  # failed, or a fallback beyond them
             return outcome if first is None else first
+        passed.setdefault(candidate_key(task_plan.candidates[at]), ADDED_PROGRESS)
+        rest = task_plan.candidates[:at] + task_plan.candidates[at + 1 :]
+        if not rest:
+            return first
         task_plan = dataclasses.replace(task_plan, candidates=rest)
 
 
